@@ -1,0 +1,51 @@
+"""rotoropt: modelling, analysis and control of multicopters on one symbolic CasADi model.
+
+Vehicle description
+    :class:`Vehicle` (and :class:`Rotor`, :class:`Propeller`, :class:`Motor`,
+    :class:`BladeGeometry`, :class:`Aero`), :func:`load_vehicle`, :func:`preset_names`.
+Model
+    :class:`Model`: the named CasADi Functions ``dynamics``, ``dynamics_motors``,
+    ``wrench``, ``electrical`` and the allocation matrix.
+Allocation
+    :func:`allocate`, :func:`allocation_inverse`, :func:`hover_rotor_speeds`.
+Integration and simulation
+    :class:`ButcherTableau` (:data:`RK4` and others), :func:`explicit_rk_step`,
+    :func:`cvodes_step`, :func:`simulate`.
+Physics building blocks
+    :mod:`rotoropt.physics`: frames, propeller, motor, aerodynamics, rigid body.
+
+Conventions (NED/FRD, ZYX Euler angles, state order, signs) are in ``docs/conventions.md``.
+"""
+
+from . import physics as physics
+from ._allocation import Allocation as Allocation
+from ._allocation import allocate as allocate
+from ._allocation import allocation_inverse as allocation_inverse
+from ._allocation import hover_rotor_speeds as hover_rotor_speeds
+from ._errors import AllocationError as AllocationError
+from ._errors import GimbalLockError as GimbalLockError
+from ._errors import SimulationError as SimulationError
+from ._errors import TrimError as TrimError
+from ._errors import VehicleError as VehicleError
+from ._integrators import EULER as EULER
+from ._integrators import HEUN as HEUN
+from ._integrators import RK3 as RK3
+from ._integrators import RK4 as RK4
+from ._integrators import ButcherTableau as ButcherTableau
+from ._integrators import cvodes_step as cvodes_step
+from ._integrators import explicit_rk_step as explicit_rk_step
+from ._model import Model as Model
+from ._rigid_body import STATE_NAMES as STATE_NAMES
+from ._simulate import SimulationResult as SimulationResult
+from ._simulate import simulate as simulate
+from ._vehicle import Aero as Aero
+from ._vehicle import BladeGeometry as BladeGeometry
+from ._vehicle import Motor as Motor
+from ._vehicle import Propeller as Propeller
+from ._vehicle import Rotor as Rotor
+from ._vehicle import Vehicle as Vehicle
+from ._vehicle_file import load_vehicle as load_vehicle
+from ._vehicle_file import preset_names as preset_names
+from ._vehicle_file import vehicle_from_dict as vehicle_from_dict
+
+__version__ = "0.1.0"

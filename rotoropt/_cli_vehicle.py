@@ -1,0 +1,144 @@
+"""CLI commands about vehicles: ``vehicles``, ``show``, ``simulate``."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._allocation import hover_rotor_speeds
+from ._model import Model
+from ._simulate import simulate
+from ._vehicle_file import load_vehicle, preset_names
+
+
+def register(commands) -> None:
+    p = commands.add_parser("vehicles", help="list the preset vehicles")
+    p.set_defaults(run=_vehicles)
+
+    p = commands.add_parser("show", help="a vehicle's parameters, allocation and hover speeds")
+    p.add_argument("vehicle", metavar="VEHICLE")
+    p.set_defaults(run=_show)
+
+    p = commands.add_parser(
+        "simulate", help="open-loop run from hover with a small rotor-speed perturbation"
+    )
+    p.add_argument("vehicle", metavar="VEHICLE")
+    p.add_argument("--duration", type=float, default=2.0, metavar="S", help="seconds (2)")
+    p.add_argument("--dt", type=float, default=1e-3, metavar="S", help="RK4 step (0.001 s)")
+    p.add_argument(
+        "--perturbation",
+        type=float,
+        default=0.01,
+        metavar="FRACTION",
+        help="relative speed-up of rotor 1 (0.01)",
+    )
+    p.add_argument("--motors", action="store_true", help="with BLDC motor dynamics (voltages)")
+    p.add_argument("--plot", metavar="FILE.png", help="save a figure of the run")
+    p.set_defaults(run=_simulate)
+
+
+def _vehicles(args) -> int:
+    for name in preset_names():
+        vehicle = load_vehicle(name)
+        print(
+            f"{name:14s} {vehicle.n_rotors} rotors, {vehicle.mass:7.3f} kg  {vehicle.description}"
+        )
+    return 0
+
+
+def _show(args) -> int:
+    vehicle = load_vehicle(args.vehicle)
+    model = Model(vehicle)
+    print(f"{vehicle.name}  ({vehicle.source})")
+    if vehicle.citation:
+        print(f"  source: {vehicle.citation}")
+    print(f"  mass          {vehicle.mass:.4g} kg")
+    print(f"  gravity       {vehicle.gravity:.4g} m/s^2")
+    inertia = vehicle.inertia_matrix
+    print("  inertia       kg m^2")
+    for row in inertia:
+        print("                " + "  ".join(f"{v:11.4e}" for v in row))
+    print(
+        f"  aero          drag [c_x, c_y, c_z] = {list(vehicle.aero.drag)} N/(m/s)^2, "
+        f"rotor drag k_h = {vehicle.aero.rotor_drag:.3g} N s/m per rad/s"
+    )
+    print(
+        "\n  rotor  arm(m)  angle(deg)  height(m)  spin  k_thrust(N/(rad/s)^2)  "
+        "k_torque(N m/(rad/s)^2)  model      Omega_max(rad/s)"
+    )
+    for i, rotor in enumerate(vehicle.rotors):
+        print(
+            f"  {i + 1:5d}  {rotor.arm:6.3f}  {math.degrees(rotor.angle):10.1f}  "
+            f"{rotor.height:9.3f}  {'cw' if rotor.spin > 0 else 'ccw':>4s}  "
+            f"{model.k_thrust[i]:21.4e}  {model.k_torque[i]:23.4e}  "
+            f"{rotor.propeller.model:9s}  {model.omega_max[i]:16.1f}"
+        )
+    print("\n  motor  k_e(V s/rad)  k_tau(N m/A)  R(ohm)  k_df(N m s/rad)  J(kg m^2)  v_max(V)")
+    for i, rotor in enumerate(vehicle.rotors):
+        m = rotor.motor
+        print(
+            f"  {i + 1:5d}  {m.k_e:12.4e}  {m.torque_constant:12.4e}  {m.resistance:6.3f}  "
+            f"{m.k_df:15.3e}  {m.rotor_inertia:9.2e}  {m.v_max:8.2f}"
+        )
+    print("\n  allocation  [T_total (N), M_x, M_y, M_z (N m)] = A @ Omega^2 (rad/s)^2")
+    for label, row in zip(("T_total", "M_x", "M_y", "M_z"), model.allocation, strict=True):
+        print(f"  {label:>8s}  " + "  ".join(f"{v:11.4e}" for v in row))
+    omega = hover_rotor_speeds(model)
+    _, _, thrust, torque = model.wrench(np.zeros(12), omega, np.zeros(3))
+    volts = np.asarray(model.hold_voltage(omega, torque)).ravel()
+    current, power = model.electrical(np.concatenate([np.zeros(12), omega]), volts)
+    thrust = np.asarray(thrust).ravel()
+    print(
+        "\n  hover (balances the weight "
+        f"{vehicle.weight:.4g} N; thrust-to-weight at v_max "
+        f"{float(model.k_thrust @ model.omega_max**2) / vehicle.weight:.2f})"
+    )
+    print("  rotor  Omega(rad/s)  Omega(rpm)  thrust(N)  voltage(V)  current(A)")
+    for i in range(vehicle.n_rotors):
+        print(
+            f"  {i + 1:5d}  {omega[i]:12.1f}  {omega[i] * 60 / (2 * math.pi):10.0f}  "
+            f"{thrust[i]:9.4f}  {volts[i]:10.3f}  {float(current[i]):10.3f}"
+        )
+    print(f"  electrical power {float(power):.2f} W")
+    return 0
+
+
+def _simulate(args) -> int:
+    vehicle = load_vehicle(args.vehicle)
+    model = Model(vehicle)
+    omega = hover_rotor_speeds(model)
+    perturbed = omega.copy()
+    perturbed[0] *= 1 + args.perturbation
+    if args.motors:
+        _, _, _, torque = model.wrench(np.zeros(12), omega, np.zeros(3))
+        hold = np.asarray(model.hold_voltage(omega, torque)).ravel()
+        bumped = np.asarray(model.hold_voltage(perturbed, model.k_torque * perturbed**2)).ravel()
+        x0 = np.concatenate([np.zeros(12), omega])
+        result = simulate(model, x0, bumped, duration=args.duration, dt=args.dt, motors=True)
+        print(
+            f"{vehicle.name}: hover voltages {np.round(hold, 3).tolist()} V; "
+            f"rotor 1 voltage set for {args.perturbation:+.1%} speed"
+        )
+    else:
+        result = simulate(model, np.zeros(12), perturbed, duration=args.duration, dt=args.dt)
+        print(
+            f"{vehicle.name}: hover speeds {np.round(omega, 1).tolist()} rad/s; "
+            f"rotor 1 {args.perturbation:+.1%}"
+        )
+    final = result.final_state
+    print(
+        f"after {result.time[-1]:.3g} s: position {np.round(final[:3], 4).tolist()} m, "
+        f"attitude (phi, theta, psi) {np.round(np.degrees(final[6:9]), 3).tolist()} deg, "
+        f"rates {np.round(final[9:12], 4).tolist()} rad/s"
+    )
+    if args.plot:
+        from ._plots import plot_open_loop
+
+        plot_open_loop(
+            result,
+            title=f"{vehicle.name}: open loop, rotor 1 {args.perturbation:+.1%}",
+            path=args.plot,
+        )
+        print(f"figure written to {args.plot}")
+    return 0

@@ -1,0 +1,32 @@
+"""The exceptions rotoropt raises, one per kind of problem.
+
+Each derives from :class:`ValueError` (bad input or an infeasible request) or
+:class:`RuntimeError` (a run or solver that failed), so callers can catch the
+family they care about.
+"""
+
+from __future__ import annotations
+
+
+class VehicleError(ValueError):
+    """A vehicle description is invalid: the message names the file, key and value."""
+
+
+class GimbalLockError(ValueError):
+    """An attitude with ``|theta|`` at or too close to ``pi/2``, where ZYX Euler angles fail."""
+
+
+class SimulationError(RuntimeError):
+    """A simulation could not continue (gimbal lock, non-finite state); gives the time."""
+
+    def __init__(self, message: str, *, time: float | None = None) -> None:
+        super().__init__(message)
+        self.time = time
+
+
+class TrimError(ValueError):
+    """A requested operating point cannot be reached; the message gives the numbers."""
+
+
+class AllocationError(ValueError):
+    """A wrench could not be allocated to the rotors."""

@@ -1,0 +1,45 @@
+"""Rigid-body equations of motion (CONVENTIONS.md, "Equations of motion").
+
+Twelve states ``[x, y, z, u, v, w, phi, theta, psi, p, q, r]``: NED position,
+body velocity, ZYX Euler angles and body rates. Gravity is added here, along
++z of the inertial frame (down); ``force`` and ``moment`` are everything else.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from ._frames import euler_rates_matrix, rotation_body_from_inertial
+
+__all__ = ["STATE_NAMES", "STATE_UNITS", "rigid_body_derivative"]
+
+STATE_NAMES = ("x", "y", "z", "u", "v", "w", "phi", "theta", "psi", "p", "q", "r")
+STATE_UNITS = ("m", "m", "m", "m/s", "m/s", "m/s", "rad", "rad", "rad", "rad/s", "rad/s", "rad/s")
+
+
+def rigid_body_derivative(state, force, moment, mass, inertia, gravity):
+    """Time derivative of the 12-entry rigid-body state.
+
+    Parameters
+    ----------
+    state : (12,) expression
+        ``[x, y, z, u, v, w, phi, theta, psi, p, q, r]`` in m, m/s, rad, rad/s.
+    force, moment : (3,) expressions, N and N m
+        Aerodynamic and propulsive force and moment in body axes, gravity excluded.
+    mass : scalar, kg
+    inertia : (3, 3) expression, kg m^2
+    gravity : scalar, m/s^2
+
+    Returns
+    -------
+    (12, 1) CasADi expression
+    """
+    velocity = state[3:6]
+    phi, theta, psi = state[6], state[7], state[8]
+    rates = state[9:12]
+    r_nb = rotation_body_from_inertial(phi, theta, psi)
+    position_dot = r_nb.T @ velocity
+    velocity_dot = force / mass + r_nb @ ca.vertcat(0, 0, gravity) - ca.cross(rates, velocity)
+    euler_dot = euler_rates_matrix(phi, theta) @ rates
+    rates_dot = ca.solve(inertia, moment - ca.cross(rates, inertia @ rates))
+    return ca.vertcat(position_dot, velocity_dot, euler_dot, rates_dot)
