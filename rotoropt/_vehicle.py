@@ -305,7 +305,8 @@ def _check_allocation_rank(vehicle: Vehicle) -> None:
     )
     norms = np.linalg.norm(matrix, axis=1)
     hint = " (all rotors spin the same way)" if len({r.spin for r in rotors}) == 1 else ""
-    if np.any(norms == 0):
+    # A row at rounding level of the largest (e.g. sin(pi) ~ 1e-16 for rotors on one axis) is zero.
+    if np.any(norms <= 1e-12 * norms.max()):
         axis = _WRENCH_AXES[int(np.argmin(norms))]
         raise _fail(vehicle, "rotors", f"{len(rotors)} rotors", f"no rotor produces any {axis}")
     # Scale each row to unit size so that the rank test compares like with like
