@@ -18,13 +18,22 @@ Conventions (NED/FRD, ZYX Euler angles, state order, signs) are in ``docs/conven
 """
 
 from . import physics as physics
+from . import references as references
 from ._allocation import Allocation as Allocation
 from ._allocation import allocate as allocate
 from ._allocation import allocation_inverse as allocation_inverse
 from ._allocation import hover_rotor_speeds as hover_rotor_speeds
+from ._disturbances import Disturbances as Disturbances
+from ._disturbances import DisturbanceSamples as DisturbanceSamples
+from ._disturbances import Gust as Gust
+from ._disturbances import Mismatch as Mismatch
+from ._disturbances import RotorFault as RotorFault
+from ._disturbances import SensorNoise as SensorNoise
+from ._disturbances import Turbulence as Turbulence
 from ._errors import AllocationError as AllocationError
 from ._errors import GimbalLockError as GimbalLockError
 from ._errors import SimulationError as SimulationError
+from ._errors import TrajectoryError as TrajectoryError
 from ._errors import TrimError as TrimError
 from ._errors import VehicleError as VehicleError
 from ._integrators import EULER as EULER
@@ -34,7 +43,18 @@ from ._integrators import RK4 as RK4
 from ._integrators import ButcherTableau as ButcherTableau
 from ._integrators import cvodes_step as cvodes_step
 from ._integrators import explicit_rk_step as explicit_rk_step
+from ._metrics import FlightMetrics as FlightMetrics
+from ._metrics import flight_metrics as flight_metrics
+from ._min_snap import min_snap as min_snap
 from ._model import Model as Model
+from ._references import REFERENCE_FIELDS as REFERENCE_FIELDS
+from ._references import ReferenceSamples as ReferenceSamples
+from ._references import circle as circle
+from ._references import figure_eight as figure_eight
+from ._references import helix as helix
+from ._references import hold as hold
+from ._references import step as step
+from ._references import waypoints as waypoints
 from ._rigid_body import STATE_NAMES as STATE_NAMES
 from ._simulate import SimulationResult as SimulationResult
 from ._simulate import simulate as simulate

@@ -30,3 +30,7 @@ class TrimError(ValueError):
 
 class AllocationError(ValueError):
     """A wrench could not be allocated to the rotors."""
+
+
+class TrajectoryError(RuntimeError):
+    """A reference trajectory could not be generated (e.g. its QP solver failed)."""
