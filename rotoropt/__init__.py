@@ -19,6 +19,10 @@ Conventions (NED/FRD, ZYX Euler angles, state order, signs) are in ``docs/conven
 
 from . import physics as physics
 from . import references as references
+from ._acai import RotorFailure as RotorFailure
+from ._acai import acai as acai
+from ._acai import failure_analysis as failure_analysis
+from ._acai import thrust_allocation as thrust_allocation
 from ._allocation import Allocation as Allocation
 from ._allocation import allocate as allocate
 from ._allocation import allocation_inverse as allocation_inverse
@@ -32,6 +36,7 @@ from ._disturbances import SensorNoise as SensorNoise
 from ._disturbances import Turbulence as Turbulence
 from ._errors import AllocationError as AllocationError
 from ._errors import GimbalLockError as GimbalLockError
+from ._errors import NonEquilibriumWarning as NonEquilibriumWarning
 from ._errors import SimulationError as SimulationError
 from ._errors import TrajectoryError as TrajectoryError
 from ._errors import TrimError as TrimError
@@ -43,10 +48,17 @@ from ._integrators import RK4 as RK4
 from ._integrators import ButcherTableau as ButcherTableau
 from ._integrators import cvodes_step as cvodes_step
 from ._integrators import explicit_rk_step as explicit_rk_step
+from ._linearise import WRENCH_NAMES as WRENCH_NAMES
+from ._linearise import linearize as linearize
 from ._metrics import FlightMetrics as FlightMetrics
 from ._metrics import flight_metrics as flight_metrics
 from ._min_snap import min_snap as min_snap
 from ._model import Model as Model
+from ._modes import Controllability as Controllability
+from ._modes import Mode as Mode
+from ._modes import controllability as controllability
+from ._modes import modes as modes
+from ._modes import motor_time_constants as motor_time_constants
 from ._references import REFERENCE_FIELDS as REFERENCE_FIELDS
 from ._references import ReferenceSamples as ReferenceSamples
 from ._references import circle as circle
@@ -58,6 +70,10 @@ from ._references import waypoints as waypoints
 from ._rigid_body import STATE_NAMES as STATE_NAMES
 from ._simulate import SimulationResult as SimulationResult
 from ._simulate import simulate as simulate
+from ._trim import FlightCondition as FlightCondition
+from ._trim import Trim as Trim
+from ._trim import Trimmer as Trimmer
+from ._trim import trim as trim
 from ._vehicle import Aero as Aero
 from ._vehicle import BladeGeometry as BladeGeometry
 from ._vehicle import Motor as Motor

@@ -34,3 +34,7 @@ class AllocationError(ValueError):
 
 class TrajectoryError(RuntimeError):
     """A reference trajectory could not be generated (e.g. its QP solver failed)."""
+
+
+class NonEquilibriumWarning(UserWarning):
+    """A linearisation at a point that is not an equilibrium; the message says how far off."""
