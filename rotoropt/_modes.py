@@ -2,7 +2,7 @@
 
 Modes: each eigenvalue with its natural frequency, damping ratio, time constant
 and the states its eigenvector moves. Controllability: the Kalman rank and a
-scale-free margin, the smallest singular value of a scaled controllability matrix.
+margin, the smallest singular value of a normalised controllability matrix.
 """
 
 from __future__ import annotations
@@ -161,16 +161,19 @@ class Controllability:
 
 
 def controllability(system: control.StateSpace) -> Controllability:
-    """Kalman rank test with a scale-free margin.
+    """Kalman rank test with a normalised margin.
 
-    The model is scaled before ``[B, AB, ..., A^(n-1) B]`` is formed: time so that
-    ``|A|_2 = 1``, each input column of ``B`` to unit norm, and then each state row of
-    the matrix to unit norm (a diagonal state scaling, which changes no rank). The
-    margin is the ratio of its smallest to its largest singular value.
+    The controllability matrix ``K = [B', A'B', ..., A'^(n-1) B']`` is formed with time
+    scaled so that ``|A'|_2 = 1`` and each input column of ``B'`` of unit norm; each
+    state row of ``K`` is then scaled to unit norm (a diagonal state scaling, which
+    changes no rank). The margin is the ratio of its smallest to its largest singular
+    value: independent of the units of the inputs, 0 when uncontrollable, small when
+    some state direction needs large or long inputs.
 
     Parameters
     ----------
     system : control.StateSpace
+        Continuous or discrete.
     """
     a = np.asarray(system.A, dtype=float)
     b = np.asarray(system.B, dtype=float)
@@ -186,12 +189,12 @@ def controllability(system: control.StateSpace) -> Controllability:
         blocks.append(a_scaled @ blocks[-1])
     matrix = np.hstack(blocks)
     row_norms = np.linalg.norm(matrix, axis=1)
-    matrix = matrix[:, :] / np.where(row_norms > 0, row_norms, 1.0)[:, None]
+    matrix = matrix / np.where(row_norms > 0, row_norms, 1.0)[:, None]
     u, s, _ = np.linalg.svd(matrix)
     s = np.concatenate([s, np.zeros(max(0, n - s.size))])[:n]
     tolerance = max(matrix.shape) * np.finfo(float).eps * s[0]
     rank = int(np.sum(s > tolerance))
-    weakest_vector = np.abs(u[:, n - 1]) if u.shape[1] >= n else np.abs(u[:, -1])
+    weakest_vector = np.abs(u[:, n - 1])
     weakest_vector = weakest_vector / weakest_vector.max()
     order = np.argsort(-weakest_vector, kind="stable")
     weakest = tuple(

@@ -1,0 +1,123 @@
+"""Aerodynamic effects of the model: body drag, rotor H-force, wind; off by default.
+
+Checks the forms of issue 3 (``D = -|v_air| diag(c) v_air``, ``H_i = -Omega_i k_h
+[v_x, v_y, 0]_local``, ``v_air = v - R_nb wind``) with numbers worked out by hand.
+"""
+
+import dataclasses
+import math
+from importlib import resources
+
+import numpy as np
+import pytest
+
+import rotoropt
+from rotoropt import Aero
+
+# The model smooths |v| as sqrt(|v|^2 + 1e-6) - 1e-3 (m/s); at a few m/s that moves the
+# drag by < 1e-3 relative, the tolerance used against the exact |v| below.
+SMOOTHING = 1e-3
+
+
+def _wrench(model, state, omega, wind=(0.0, 0.0, 0.0)):
+    force, moment, _, _ = model.wrench(state, omega, np.asarray(wind, float))
+    return np.asarray(force).ravel(), np.asarray(moment).ravel()
+
+
+def _state(u=0.0, v=0.0, w=0.0, psi=0.0, r=0.0):
+    x = np.zeros(12)
+    x[3:6] = u, v, w
+    x[8] = psi
+    x[11] = r
+    return x
+
+
+@pytest.fixture(scope="module")
+def base():
+    return rotoropt.load_vehicle("racer-5in")  # no [aero] table
+
+
+def test_off_by_default(base):
+    model = rotoropt.Model(base)
+    omega = rotoropt.hover_rotor_speeds(model)
+    force, moment = _wrench(model, _state(u=7.0, v=-3.0, r=2.0), omega, wind=(4.0, 1.0, 0.0))
+    # Without aero coefficients airspeed changes nothing: only thrust, no moment.
+    np.testing.assert_allclose(force[:2], 0.0, atol=1e-15)
+    np.testing.assert_allclose(force[2], -base.weight, rtol=1e-12)
+    np.testing.assert_allclose(moment, 0.0, atol=1e-12)
+
+
+def test_body_drag_sign_and_units(base):
+    c = (0.1, 0.2, 0.3)  # N/(m/s)^2
+    model = rotoropt.Model(base.replace(aero=Aero(drag=c)))
+    omega = np.zeros(4)
+    velocity = np.array([3.0, -1.0, 2.0])
+    force, moment = _wrench(model, _state(*velocity), omega)
+    expected = -np.linalg.norm(velocity) * np.array(c) * velocity  # N
+    np.testing.assert_allclose(force, expected, rtol=SMOOTHING)
+    np.testing.assert_allclose(moment, 0.0, atol=1e-15)  # acts at the centre of mass
+
+
+def test_wind_is_air_motion_in_ned(base):
+    model = rotoropt.Model(base.replace(aero=Aero(drag=(0.1, 0.1, 0.1))))
+    omega = np.zeros(4)
+    # Still vehicle, air moving north at 4 m/s, nose east (psi = 90 deg): relative to the
+    # air the vehicle moves south, which is its right (+b2), so the drag pushes left (-b2).
+    force, _ = _wrench(model, _state(psi=math.pi / 2), omega, wind=(4.0, 0.0, 0.0))
+    np.testing.assert_allclose(force, [0.0, -0.1 * 16.0, 0.0], rtol=SMOOTHING, atol=1e-12)
+    # Moving with the air is the same as still air: no drag.
+    force, _ = _wrench(model, _state(v=-4.0, psi=math.pi / 2), omega, wind=(4.0, 0.0, 0.0))
+    np.testing.assert_allclose(force, 0.0, atol=1e-12)
+
+
+def test_rotor_drag_force_and_moment(base):
+    k_h = 2e-4  # N s/m per rad/s
+    vehicle = base.replace(
+        aero=Aero(rotor_drag=k_h),
+        rotors=tuple(dataclasses.replace(r, height=0.05) for r in base.rotors),
+    )
+    model = rotoropt.Model(vehicle)
+    omega = np.full(4, 1000.0)
+    u = 5.0
+    force, moment = _wrench(model, _state(u=u), omega)
+    thrust = 4 * vehicle.rotors[0].propeller.k_thrust * 1000.0**2
+    # H = -Omega k_h v_x on every rotor; thrust unchanged (quadratic propellers).
+    np.testing.assert_allclose(force, [-4 * 1000.0 * k_h * u, 0.0, -thrust], rtol=1e-12)
+    # Drag above the centre of mass (hubs 5 cm up) pitches the nose up: M_y = +h sum H.
+    assert moment[1] == pytest.approx(0.05 * 4 * 1000.0 * k_h * u, rel=1e-12)
+    np.testing.assert_allclose(moment[[0, 2]], 0.0, atol=1e-12)
+
+
+def test_rotor_drag_damps_yaw_rate(base):
+    k_h = 2e-4
+    model = rotoropt.Model(base.replace(aero=Aero(rotor_drag=k_h)))
+    omega = np.full(4, 1000.0)
+    r = 2.0  # rad/s
+    _, moment = _wrench(model, _state(r=r), omega)
+    # Each hub moves at r l tangentially; its H-force opposes that: M_z = -k_h sum Omega l^2 r.
+    arms = np.array([rotor.arm for rotor in base.rotors])
+    assert moment[2] == pytest.approx(-k_h * 1000.0 * np.sum(arms**2) * r, rel=1e-12)
+
+
+def test_parameter_vector_carries_aero(base):
+    model = rotoropt.Model(base)
+    layout = model.parameters
+    p = layout.values.copy()
+    p[layout.index("drag_x")] = 0.1
+    p[layout.index("rotor_drag")] = 2e-4
+    x, omega, wind = _state(u=3.0), np.full(4, 900.0), np.array([1.0, 0.0, 0.0])
+    with_p = np.asarray(model.dynamics_param(x, omega, wind, p)).ravel()
+    direct = rotoropt.Model(base.replace(aero=Aero(drag=(0.1, 0.0, 0.0), rotor_drag=2e-4)))
+    expected = np.asarray(direct.dynamics_wind(x, omega, wind)).ravel()
+    np.testing.assert_allclose(with_p, expected, rtol=1e-12, atol=1e-12)
+
+
+def test_vehicle_file_aero_table(tmp_path, base):
+    text = (resources.files("rotoropt") / "presets" / "racer-5in.toml").read_text()
+    path = tmp_path / "racer_drag.toml"
+    path.write_text(text + "\n[aero]\ndrag = [0.1, 0.2, 0.3]\nrotor_drag = 1e-4\n")
+    vehicle = rotoropt.load_vehicle(path)
+    assert vehicle.aero == Aero(drag=(0.1, 0.2, 0.3), rotor_drag=1e-4)
+    assert base.aero == Aero()
+    hummingbird = rotoropt.load_vehicle("hummingbird")
+    assert hummingbird.aero == Aero(drag=(0.005, 0.005, 0.01), rotor_drag=1.19e-4)
