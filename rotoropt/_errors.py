@@ -38,3 +38,7 @@ class TrajectoryError(RuntimeError):
 
 class NonEquilibriumWarning(UserWarning):
     """A linearisation at a point that is not an equilibrium; the message says how far off."""
+
+
+class GainsError(ValueError):
+    """Controller gains are invalid: the message names the file, key and value."""

@@ -1,0 +1,181 @@
+"""The cascaded PID's pieces as CasADi Functions: signs, exact inversions, limits, anti-windup."""
+
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import rotoropt
+from rotoropt._gains import default_gains
+from rotoropt._pid import (
+    controller_state_size,
+    inner_update,
+    outer_update,
+    speed_loop_voltage,
+    state_slices,
+    wrap_angle,
+)
+
+N = 4
+SL = state_slices(N)
+
+
+@pytest.fixture(scope="module")
+def setup():
+    model = rotoropt.Model(rotoropt.load_vehicle("hummingbird"))
+    gains = default_gains(model)
+    y, ref = ca.SX.sym("y", 12), ca.SX.sym("ref", 11)
+    g, xc = ca.SX.sym("g", gains.vector().size), ca.SX.sym("xc", controller_state_size(N))
+    gravity = model.vehicle.gravity
+    outer = outer_update(y, ref, g, gravity, xc, N, 0.01)
+    f_outer = ca.Function(
+        "outer", [y, ref, g, xc], [outer.state, outer.velocity_ref, outer.acceleration_ref]
+    )
+    health = ca.SX.sym("h", N)
+    upper = model.omega_max**2
+    inner = inner_update(
+        y,
+        g,
+        xc,
+        ca.DM(model.allocation),
+        health,
+        model.vehicle.mass,
+        gravity,
+        ca.DM(model.vehicle.inertia_matrix),
+        0.05**2 * upper,
+        upper,
+        0.002,
+    )
+    f_inner = ca.Function(
+        "inner",
+        [y, g, xc, health],
+        [
+            inner.state,
+            inner.omega_cmd,
+            inner.attitude_ref,
+            inner.rate_ref,
+            inner.thrust_ref,
+            inner.moment_ref,
+            inner.saturated,
+        ],
+    )
+    return model, gains, f_outer, f_inner
+
+
+def _np(values):
+    return [np.asarray(v, dtype=float).ravel() for v in values]
+
+
+def _hover_state(model):
+    xc = np.zeros(controller_state_size(N))
+    xc[SL["omega_cmd"]] = rotoropt.hover_rotor_speeds(model)
+    return xc
+
+
+@pytest.mark.parametrize(
+    ("angle", "wrapped"),
+    [
+        (0.0, 0.0),
+        (math.pi, math.pi),
+        (-math.pi, math.pi),
+        (1.5 * math.pi, -0.5 * math.pi),
+        (-3.5 * math.pi, 0.5 * math.pi),
+        (7.0, 7.0 - 2 * math.pi),
+    ],
+)
+def test_wrap_angle_to_half_open_interval(angle, wrapped):
+    # Rounding of the 2 pi shift: a few ulps of 2 pi.
+    assert math.isclose(float(wrap_angle(ca.DM(angle))), wrapped, abs_tol=1e-12)
+
+
+def test_hover_is_an_equilibrium_of_the_controller(setup):
+    model, gains, f_outer, f_inner = setup
+    y, ref = np.zeros(12), np.zeros(11)
+    xc, v_ref, acc = _np(f_outer(y, ref, gains.vector(), _hover_state(model)))
+    assert np.all(v_ref == 0) and np.all(acc == 0)
+    xc, omega, att, rates, thrust, moment, sat = _np(f_inner(y, gains.vector(), xc, np.ones(N)))
+    # Thrust = weight exactly; the allocation reproduces the hover speeds to its regularisation.
+    assert math.isclose(thrust[0], model.vehicle.weight, rel_tol=1e-14)
+    np.testing.assert_allclose(omega, rotoropt.hover_rotor_speeds(model), rtol=1e-8)
+    assert np.all(att == 0) and np.all(rates == 0) and sat[0] == 0
+
+
+def test_acceleration_north_pitches_nose_down_east_rolls_right(setup):
+    model, gains, f_outer, f_inner = setup
+    g = model.vehicle.gravity
+    for acc, (phi, theta) in (
+        ([2.0, 0, 0], (0.0, -math.atan(2 / g))),
+        ([0, 2.0, 0], (math.atan(2 / g), 0.0)),
+    ):
+        xc = _hover_state(model)
+        xc[SL["acc_des"]] = acc
+        _, _, att, _, thrust, _, _ = _np(f_inner(np.zeros(12), gains.vector(), xc, np.ones(N)))
+        # Exact ZYX inversion of the thrust direction: equal to rounding.
+        np.testing.assert_allclose(att[:2], [phi, theta], atol=1e-14)
+
+
+def test_heading_rotates_the_horizontal_acceleration(setup):
+    model, gains, f_outer, f_inner = setup
+    y = np.zeros(12)
+    y[8] = math.pi / 2  # facing east: a northward acceleration is a roll to the left
+    xc = _hover_state(model)
+    xc[SL["acc_des"]] = [2.0, 0, 0]
+    xc[SL["yaw_ref"]] = math.pi / 2
+    _, _, att, _, _, _, _ = _np(f_inner(y, gains.vector(), xc, np.ones(N)))
+    assert att[0] < -0.1 and abs(att[1]) < 1e-12
+
+
+def test_thrust_compensates_the_measured_tilt(setup):
+    model, gains, f_outer, f_inner = setup
+    y = np.zeros(12)
+    y[6] = 0.3
+    _, _, _, _, thrust, _, _ = _np(f_inner(y, gains.vector(), _hover_state(model), np.ones(N)))
+    assert math.isclose(thrust[0], model.vehicle.weight / math.cos(0.3), rel_tol=1e-14)
+
+
+def test_moment_includes_gyroscopic_term(setup):
+    model, gains, f_outer, f_inner = setup
+    y = np.zeros(12)
+    y[9:12] = [1.0, -2.0, 0.5]
+    xc = _hover_state(model)
+    xc[SL["rate_prev"]] = y[9:12]  # no derivative kick
+    _, _, _, rate_ref, _, moment, _ = _np(f_inner(y, gains.vector(), xc, np.ones(N)))
+    inertia = model.vehicle.inertia_matrix
+    k = np.array([gains["rate_p_roll"], gains["rate_p_pitch"], gains["rate_p_yaw"]])
+    alpha = k * (rate_ref - y[9:12])
+    expected = inertia @ alpha + np.cross(y[9:12], inertia @ y[9:12])
+    np.testing.assert_allclose(moment, expected, rtol=1e-12, atol=1e-15)
+
+
+def test_speed_and_tilt_limits(setup):
+    model, gains, f_outer, f_inner = setup
+    ref = np.zeros(11)
+    ref[0:3] = [100.0, 50.0, -100.0]
+    xc, v_ref, acc = _np(f_outer(np.zeros(12), ref, gains.vector(), _hover_state(model)))
+    assert math.isclose(np.linalg.norm(v_ref[:2]), gains["max_speed_xy"], rel_tol=1e-9)
+    assert math.isclose(v_ref[2], -gains["max_climb"], rel_tol=1e-12)
+    g = model.vehicle.gravity
+    tilt = math.atan(np.linalg.norm(acc[:2]) / (g - acc[2]))
+    assert math.isclose(tilt, gains["max_tilt"], rel_tol=1e-9)
+    assert math.isclose(acc[2], -gains["max_accel_up"], rel_tol=1e-12)
+
+
+def test_saturated_integrators_do_not_wind_up(setup):
+    model, gains, f_outer, f_inner = setup
+    ref = np.zeros(11)
+    ref[0] = 100.0  # tilt-saturating demand northward
+    xc = _hover_state(model)
+    for _ in range(200):
+        xc = _np(f_outer(np.zeros(12), ref, gains.vector(), xc))[0]
+    assert np.all(xc[SL["vel_int"]] == 0)
+    ref[0] = 0.05  # small demand: integrates, within its limit
+    for _ in range(2000):
+        xc = _np(f_outer(np.zeros(12), ref, gains.vector(), xc))[0]
+    assert 0 < xc[SL["vel_int"]][0] <= gains["int_limit_xy"] * (1 + 1e-12)
+
+
+def test_speed_loop_voltage_is_clipped():
+    hold, slope = ca.DM([5.0, 5.0]), ca.DM([0.02, 0.02])
+    v = speed_loop_voltage(ca.DM([400.0, 400.0]), ca.DM([0.0, 800.0]), 2.0, hold, slope, 12.6)
+    np.testing.assert_allclose(np.asarray(v).ravel(), [12.6, 0.0])
