@@ -1,0 +1,379 @@
+"""``tune_pid``: the cascaded PID's gains by gradient-based optimisation on the closed loop.
+
+Decision variables are groups of gains (one group per loop and term; with
+``symmetric=True`` roll = pitch and north = east share a group), scaled by their
+default values so that every variable is about 1. The cost is
+
+.. math:: J = \\sum_s w_s \\,\\mathrm{ITAE}_s + w_e\\,\\mathrm{effort} + w_d\\,\\mathrm{smoothness}
+
+over the scenarios of :mod:`rotoropt._tuning_objective` (averaged over plants when
+robust), subject to the rotor-speed headroom and tilt soft-max constraints of every
+scenario and plant and to ``|S_k(j w_i)| <= Ms_max`` for every loop ``k`` on its frequency
+grid (:mod:`rotoropt._robustness`). ipopt solves it with CasADi's exact gradients.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from ._gains import GAIN_NAMES, PidGains, default_gains, gain_layout, save_gains
+from ._linearise import linearize
+from ._model import Model
+from ._robustness import LoopMargins, hover_channels, loop_margins, sensitivity_function
+from ._trim import trim
+from ._tuning_nlp import Progress, minimise
+from ._tuning_objective import Scenario, build_objective, dispersions
+from ._vehicle import Vehicle
+
+__all__ = ["TuningResult", "decision_groups", "tune_pid", "tuning_problem"]
+
+_LOOPS_XY = ("pos_p", "vel_p", "vel_i", "vel_d")
+_LOOPS_RP = ("att_p", "rate_p", "rate_i", "rate_d")
+# Gains whose default is 0 get this scale and the range [0, 4 scale].
+_ZERO_SCALE = {"vel_d": 0.05, "rate_d": 0.02}
+
+
+def decision_groups(
+    *, symmetric: bool = True, filters: bool = False
+) -> tuple[tuple[str, ...], ...]:
+    """Groups of gain names that share one decision variable, in order.
+
+    ``symmetric`` ties roll to pitch and north (x) to east (y); ``filters`` adds the
+    derivative filter time constants ``vel_d_tau`` and ``rate_d_tau``.
+    """
+    groups: list[tuple[str, ...]] = []
+    for term in _LOOPS_XY:
+        if symmetric:
+            groups += [(f"{term}_x", f"{term}_y"), (f"{term}_z",)]
+        else:
+            groups += [(f"{term}_{a}",) for a in "xyz"]
+    for term in _LOOPS_RP:
+        if symmetric:
+            groups += [(f"{term}_roll", f"{term}_pitch"), (f"{term}_yaw",)]
+        else:
+            groups += [(f"{term}_{a}",) for a in ("roll", "pitch", "yaw")]
+    if filters:
+        groups += [("vel_d_tau",), ("rate_d_tau",)]
+    return tuple(groups)
+
+
+@dataclass(frozen=True)
+class _Problem:
+    groups: tuple[tuple[str, ...], ...]
+    mapping: np.ndarray  # (n_gains, n_theta): gains = base + mapping @ theta
+    base: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    cost: ca.Function  # theta -> J
+    terms: ca.Function  # gains -> 3 terms
+    constraint: ca.Function  # theta -> g
+    upper_g: np.ndarray
+    labels: tuple[str, ...]
+    channels: tuple
+    system: object
+    weights: tuple[float, float]
+
+    def gains(self, theta) -> np.ndarray:
+        return self.base + self.mapping @ np.asarray(theta, float)
+
+
+def tuning_problem(
+    model: Model,
+    initial: PidGains,
+    *,
+    objective: str = "itae",
+    ms_max: float | None = 1.7,
+    robust: bool = False,
+    symmetric: bool = True,
+    filters: bool = False,
+    scenarios: tuple[Scenario, ...] | None = None,
+    duration: float = 5.0,
+    dt: float = 2e-3,
+    motors: bool = True,
+    effort_weight: float = 1.0,
+    smoothness_weight: float = 0.05,
+    bound_factor: float = 5.0,
+    ms_points: int = 60,
+) -> _Problem:
+    """The NLP of :func:`tune_pid` (cost and constraints as Functions of the scaled gains)."""
+    layout = gain_layout()
+    groups = decision_groups(symmetric=symmetric, filters=filters)
+    values = initial.vector()
+    mapping = np.zeros((len(GAIN_NAMES), len(groups)))
+    base = values.copy()
+    lower, upper = np.zeros(len(groups)), np.zeros(len(groups))
+    for j, group in enumerate(groups):
+        k = [layout.index(name) for name in group]
+        start = float(np.mean(values[k]))
+        term = group[0].rsplit("_", 1)[0]
+        scale = start if start > 0 else _ZERO_SCALE.get(term, 1.0)
+        base[k] = 0.0
+        mapping[k, j] = scale
+        lo = max(layout.lower[k].max(), start / bound_factor if start > 0 else 0.0)
+        hi = min(layout.upper[k].min(), start * bound_factor if start > 0 else 4 * scale)
+        lower[j], upper[j] = lo / scale, hi / scale
+    plants = dispersions(model) if robust else None
+    built = build_objective(
+        model,
+        initial,
+        scenarios=scenarios,
+        duration=duration,
+        dt=dt,
+        motors=motors,
+        objective=objective,
+        plants=plants,
+    )
+    theta = ca.MX.sym("theta", len(groups))
+    gains = ca.DM(base) + ca.DM(mapping) @ theta
+    t = built.terms(gains)
+    cost = ca.Function("cost", [theta], [t[0] + effort_weight * t[1] + smoothness_weight * t[2]])
+    system = linearize(model, trim(model), inputs="wrench")
+    lag = _motor_lag(model, values) if motors else 0.0
+    channels = hover_channels(system, initial, motor_lag=lag)
+    g_parts, g_upper, labels = [built.excess(gains)], [np.zeros(len(built.labels))], built.labels
+    if ms_max is not None:
+        if not ms_max > 1:
+            raise ValueError(f"ms_max = {ms_max!r}: the sensitivity peak is at least 1; use > 1")
+        sensitivity, s_labels, _ = sensitivity_function(
+            channels, system, len(GAIN_NAMES), points=ms_points
+        )
+        g_parts.append(sensitivity(gains))
+        g_upper.append(np.full(len(s_labels), float(ms_max)))
+        labels = labels + s_labels
+    return _Problem(
+        groups,
+        mapping,
+        base,
+        lower,
+        upper,
+        cost,
+        built.terms,
+        ca.Function("constraint", [theta], [ca.vertcat(*g_parts)]),
+        np.concatenate(g_upper),
+        tuple(labels),
+        channels,
+        system,
+        (effort_weight, smoothness_weight),
+    )
+
+
+def _motor_lag(model: Model, gains: np.ndarray) -> float:
+    """Time constant (s) of the closed motor-speed loop at hover: ``tau / (1 + motor_p)``."""
+    system = linearize(model, trim(model), inputs="voltage")
+    n = model.n_rotors
+    tau = float(np.max(-1.0 / np.diag(system.A)[12 : 12 + n]))
+    return tau / (1.0 + gains[GAIN_NAMES.index("motor_p")])
+
+
+@dataclass(frozen=True)
+class TuningResult:
+    """Result of :func:`tune_pid`."""
+
+    gains: PidGains
+    """Tuned gains (the initial ones if no feasible improvement was found)."""
+    initial_gains: PidGains
+    cost: float
+    initial_cost: float
+    success: bool
+    """ipopt converged and every constraint holds."""
+    feasible: bool
+    message: str
+    """What happened; names any violated constraint and by how much."""
+    history: tuple[Progress, ...]
+    """Iteration, cost and constraint violation of every iteration."""
+    margins: dict[str, LoopMargins]
+    """python-control margins of every loop with the tuned gains."""
+    initial_margins: dict[str, LoopMargins]
+    wall_time: float
+    """Seconds for the whole call (building, compiling, solving, margins)."""
+    solve_time: float
+    """Seconds in the optimiser."""
+    iterations: int
+    decision_names: tuple[str, ...]
+    """One label per decision variable (the tied gains joined by ``=``)."""
+    options: dict = field(default_factory=dict)
+
+    def save(self, path: str | Path) -> Path:
+        """Write the tuned gains as the TOML file ``rotoropt fly --gains`` reads."""
+        return save_gains(self.gains, path)
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary (gains by name, costs, margins, timing, history)."""
+        return {
+            "success": self.success,
+            "feasible": self.feasible,
+            "message": self.message,
+            "cost": self.cost,
+            "initial_cost": self.initial_cost,
+            "gains": {
+                name: self.gains[name] for group in self.decision_names for name in group.split("=")
+            },
+            "initial_gains": {
+                name: self.initial_gains[name]
+                for group in self.decision_names
+                for name in group.split("=")
+            },
+            "margins": {k: v.to_dict() for k, v in self.margins.items()},
+            "initial_margins": {k: v.to_dict() for k, v in self.initial_margins.items()},
+            "wall_time": self.wall_time,
+            "solve_time": self.solve_time,
+            "iterations": self.iterations,
+            "history": [[h.iteration, h.cost, h.violation, h.elapsed] for h in self.history],
+            "options": self.options,
+        }
+
+
+def tune_pid(
+    vehicle: Vehicle | Model,
+    *,
+    objective: str = "itae",
+    ms_max: float | None = 1.7,
+    robust: bool = False,
+    symmetric: bool = True,
+    filters: bool = False,
+    initial: PidGains | None = None,
+    scenarios: tuple[Scenario, ...] | None = None,
+    duration: float = 5.0,
+    dt: float = 2e-3,
+    motors: bool = True,
+    effort_weight: float = 1.0,
+    smoothness_weight: float = 0.05,
+    bound_factor: float = 5.0,
+    max_iter: int = 40,
+    multi_start: int = 1,
+    seed: int = 0,
+    compile: bool = True,
+    progress: Callable[[Progress], None] | None = None,
+) -> TuningResult:
+    """Tune the cascaded PID of ``vehicle`` on its nonlinear closed loop.
+
+    Parameters
+    ----------
+    vehicle : Vehicle or Model
+    objective : {"itae", "ise"}
+        Time-weighted absolute or squared tracking error.
+    ms_max : float or None
+        Bound on every loop's peak sensitivity at the hover linearisation; None: no bound.
+    robust : bool
+        Fly every scenario on the nominal plant and on mass and inertia +-20 % and kT -10 %
+        (the controller keeps the nominal model) and average the cost over them.
+    symmetric : bool
+        roll = pitch and north = east gains.
+    filters : bool
+        Also tune the derivative filter time constants.
+    initial : PidGains, optional
+        Initial guess (and rates); :func:`rotoropt.default_gains` by default.
+    scenarios : tuple of Scenario, optional
+        :func:`rotoropt._tuning_objective.default_scenarios` by default.
+    duration, dt : float, s
+        Scenario length and physics step (RK4, 500 Hz by default).
+    motors : bool
+        Motor dynamics in the plant.
+    effort_weight, smoothness_weight : float
+        Weights of the control-effort and smoothness terms.
+    bound_factor : float
+        Each gain may move within ``[default / f, default * f]`` (and its layout bounds).
+    max_iter, multi_start, seed
+        ipopt iterations per start, number of starts, seed of the extra starts.
+    compile : bool
+        Compile the NLP's Functions with the C compiler (CasADi JIT): about 20 s once, then
+        each iteration is about ten times faster than the virtual machine.
+    progress : callable, optional
+        Receives a :class:`Progress` per iteration (the library never prints).
+
+    Returns
+    -------
+    TuningResult
+        If the constraints cannot be met, ``success`` is False, ``gains`` are the best feasible
+        gains seen (or the initial ones) and ``message`` names the constraint and the excess.
+    """
+    began = time.perf_counter()
+    model = vehicle if isinstance(vehicle, Model) else Model(vehicle)
+    initial = default_gains(model) if initial is None else initial
+    problem = tuning_problem(
+        model,
+        initial,
+        objective=objective,
+        ms_max=ms_max,
+        robust=robust,
+        symmetric=symmetric,
+        filters=filters,
+        scenarios=scenarios,
+        duration=duration,
+        dt=dt,
+        motors=motors,
+        effort_weight=effort_weight,
+        smoothness_weight=smoothness_weight,
+        bound_factor=bound_factor,
+    )
+    theta0 = np.clip(
+        np.linalg.lstsq(problem.mapping, initial.vector() - problem.base, rcond=None)[0],
+        problem.lower,
+        problem.upper,
+    )
+    options = {}
+    if compile:
+        options = {
+            "jit": True,
+            "compiler": "shell",
+            "jit_options": {"flags": ["-O1"], "verbose": False},
+        }
+    solution = minimise(
+        problem.cost,
+        theta0,
+        problem.lower,
+        problem.upper,
+        constraint=problem.constraint,
+        constraint_upper=problem.upper_g,
+        labels=problem.labels,
+        progress=progress,
+        max_iter=max_iter,
+        multi_start=multi_start,
+        seed=seed,
+        solver_options=options,
+    )
+    tuned = PidGains.from_vector(
+        problem.gains(solution.x), outer_rate=initial.outer_rate, inner_rate=initial.inner_rate
+    )
+    with warnings.catch_warnings():
+        # Polynomial arithmetic of python-control on tiny inertias warns about conditioning;
+        # the margins are cross-checked against the CasADi route in the tests.
+        warnings.simplefilter("ignore")
+        margins = loop_margins(problem.channels, problem.system, tuned.vector())
+        before = loop_margins(problem.channels, problem.system, initial.vector())
+    return TuningResult(
+        gains=tuned,
+        initial_gains=initial,
+        cost=solution.cost,
+        initial_cost=solution.initial_cost,
+        success=solution.success,
+        feasible=solution.feasible,
+        message=solution.message,
+        history=solution.history,
+        margins=margins,
+        initial_margins=before,
+        wall_time=time.perf_counter() - began,
+        solve_time=solution.wall_time,
+        iterations=solution.iterations,
+        decision_names=tuple("=".join(g) for g in problem.groups),
+        options={
+            "vehicle": model.vehicle.name,
+            "objective": objective,
+            "ms_max": ms_max,
+            "robust": robust,
+            "symmetric": symmetric,
+            "filters": filters,
+            "duration": duration,
+            "dt": dt,
+            "motors": motors,
+            "effort_weight": effort_weight,
+            "smoothness_weight": smoothness_weight,
+        },
+    )
