@@ -1,0 +1,376 @@
+"""Pieces shared by the linear and the nonlinear MPC: options, reference preview, hover model.
+
+Both controllers work in *heading coordinates*: inertial vectors are expressed in
+the frame turned by the vehicle's current yaw (``Rz(psi)``, the first rotation of
+``R_nb``), positions relative to the vehicle, and yaw relative to the current yaw.
+Near hover the dynamics in these coordinates do not depend on the yaw, so one
+linearisation at ``psi = 0`` serves every heading.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import casadi as ca
+import control
+import numpy as np
+
+from ._frames import rot_z, rotation_inertial_from_body
+from ._linearise import linearize
+from ._model import Model
+from ._trim import trim
+
+__all__ = ["MpcConfig", "MpcStatistics", "MpcWeights", "ReferencePreview", "wrap_angle"]
+
+# Rows of the 12-state vector where an unknown constant acceleration can enter the
+# disturbance model: body accelerations (u, v, w) and angular accelerations (p, q, r).
+DISTURBANCE_ROWS = (3, 4, 5, 9, 10, 11)
+# States with soft limits: roll, pitch (tilt) and the three velocities (speed).
+_SOFT_ROWS = (6, 7, 3, 4, 5)
+
+
+def wrap_angle(angle):
+    """Wrap angles (rad) to ``(-pi, pi]``; works element-wise on arrays."""
+    wrapped = np.mod(np.asarray(angle, dtype=float) + np.pi, 2 * np.pi) - np.pi
+    return np.where(wrapped == -np.pi, np.pi, wrapped)
+
+
+@dataclass(frozen=True)
+class MpcWeights:
+    """Diagonal tracking weights of the MPC cost.
+
+    States are deviations from the reference in heading coordinates (SI units, rad;
+    the velocity is the inertial velocity in the heading frame);
+    inputs are rotor speed-squared deviations from the reference, relative to the
+    hover value: ``(Omega_i^2 - Omega_ref,i^2) / Omega_hover,i^2`` (dimensionless).
+    """
+
+    position: tuple[float, float, float] = (200.0, 200.0, 200.0)
+    """On the position error (1/m^2)."""
+    velocity: tuple[float, float, float] = (10.0, 10.0, 10.0)
+    """On the body velocity error ((s/m)^2)."""
+    attitude: tuple[float, float, float] = (1.0, 1.0, 20.0)
+    """On roll, pitch and yaw errors (1/rad^2)."""
+    rates: tuple[float, float, float] = (0.05, 0.05, 0.5)
+    """On the body rate errors ((s/rad)^2)."""
+    input: float = 1.0
+    """On each relative speed-squared deviation."""
+    slack: float = 1e5
+    """On the squared violation of each soft state limit (per rad^2 or (m/s)^2)."""
+
+    def __post_init__(self) -> None:
+        values = [*self.position, *self.velocity, *self.attitude, *self.rates]
+        if len(values) != 12 or not all(math.isfinite(v) and v >= 0 for v in values):
+            raise ValueError(f"state weights must be 12 finite numbers >= 0, got {values!r}")
+        if not (math.isfinite(self.input) and self.input > 0):
+            raise ValueError(f"input weight must be finite and > 0, got {self.input!r}")
+        if not (math.isfinite(self.slack) and self.slack > 0):
+            raise ValueError(f"slack weight must be finite and > 0, got {self.slack!r}")
+
+    def state_matrix(self) -> np.ndarray:
+        """The diagonal state weight ``Q`` (12, 12)."""
+        return np.diag([*self.position, *self.velocity, *self.attitude, *self.rates])
+
+
+@dataclass(frozen=True)
+class MpcConfig:
+    """Options common to :class:`LinearMpc` and :class:`NonlinearMpc`."""
+
+    horizon: int = 20
+    """Prediction steps ``N``."""
+    rate: float = 50.0
+    """Control rate (Hz); the prediction step is ``1 / rate``."""
+    weights: MpcWeights = field(default_factory=MpcWeights)
+    max_tilt: float = math.radians(35.0)
+    """Soft limit on ``|roll|`` and ``|pitch|`` (rad)."""
+    max_speed: float = 8.0
+    """Soft limit on each horizontal velocity component in the heading frame (m/s)."""
+    max_vertical_speed: float = 3.0
+    """Soft limit on the climb and descent rate ``|z_dot|`` (m/s)."""
+    omega_min: float = 0.0
+    """Lowest rotor speed (rad/s); the highest is :attr:`Model.omega_max`."""
+    disturbance_time_constant: float | None = 0.1
+    """Time constant (s) of the disturbance estimate that makes the MPC offset-free;
+    ``None`` turns the estimate off."""
+    max_iter: int = 200
+    """Iteration cap of the QP solver per control step."""
+    time_limit: float = 2e-3
+    """Wall-time cap of one QP solve (s); 0 means none."""
+    tolerance: float = 1e-3
+    """Absolute and relative tolerance of the QP solver (OSQP)."""
+    rho: float = 0.03
+    """OSQP's ADMM penalty, fixed (no adaptive updates, which would refactorise)."""
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.horizon, int) and self.horizon >= 1):
+            raise ValueError(f"horizon = {self.horizon!r}: must be an integer >= 1")
+        for name in ("rate", "max_tilt", "max_speed", "max_vertical_speed", "tolerance", "rho"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} = {value!r}: must be finite and > 0")
+        if not self.max_tilt < math.pi / 2:
+            raise ValueError(f"max_tilt = {self.max_tilt!r} rad: must be below pi/2")
+        if not (math.isfinite(self.omega_min) and self.omega_min >= 0):
+            raise ValueError(f"omega_min = {self.omega_min!r} rad/s: must be >= 0")
+        tau = self.disturbance_time_constant
+        if tau is not None and not (math.isfinite(tau) and tau > 0):
+            raise ValueError(f"disturbance_time_constant = {tau!r} s: must be > 0 or None")
+        if self.max_iter < 1 or self.time_limit < 0:
+            raise ValueError(
+                f"max_iter = {self.max_iter!r} must be >= 1 and time_limit = "
+                f"{self.time_limit!r} s must be >= 0"
+            )
+
+    @property
+    def dt(self) -> float:
+        """Prediction and control step (s)."""
+        return 1.0 / self.rate
+
+    def osqp_settings(self, **extra) -> dict:
+        """OSQP settings for a real-time QP: fixed rho, warm start, no polishing, caps."""
+        settings = {
+            "verbose": False,
+            "eps_abs": self.tolerance,
+            "eps_rel": self.tolerance,
+            "rho": self.rho,
+            "max_iter": self.max_iter,
+            # OSQP wants a positive limit; "none" is a limit no solve reaches.
+            "time_limit": self.time_limit if self.time_limit > 0 else 1e10,
+            "warm_starting": True,
+            "polishing": False,
+            "adaptive_rho": False,
+            "check_termination": 5,
+        }
+        settings.update(extra)
+        return settings
+
+    def soft_limits(self) -> np.ndarray:
+        """Limits (5,) on roll, pitch and the three velocities, in the order of the soft rows."""
+        tilt, speed, vertical = self.max_tilt, self.max_speed, self.max_vertical_speed
+        return np.array([tilt, tilt, speed, speed, vertical])
+
+
+SOFT_ROWS = _SOFT_ROWS
+
+
+@dataclass(frozen=True)
+class MpcStatistics:
+    """What the MPC did over a run (since the last ``reset``)."""
+
+    steps: int
+    """Control steps solved."""
+    failures: int
+    """Steps where the solver failed and the shifted previous solution was applied."""
+    iteration_limited: int
+    """Steps that stopped at the iteration or time cap (their iterate was applied)."""
+    solve_time_median: float
+    """Median wall time of one control step (s), Python overhead included."""
+    solve_time_p99: float
+    """99th percentile of the same (s)."""
+    iterations_median: float
+    """Median solver iterations per step."""
+
+    def to_dict(self) -> dict:
+        return {
+            "steps": self.steps,
+            "failures": self.failures,
+            "iteration_limited": self.iteration_limited,
+            "solve_time_median": self.solve_time_median,
+            "solve_time_p99": self.solve_time_p99,
+            "iterations_median": self.iterations_median,
+        }
+
+
+def statistics(times: list[float], iterations: list[int], failures: int, limited: int):
+    """An :class:`MpcStatistics` from per-step records."""
+    t = np.asarray(times) if times else np.zeros(1)
+    return MpcStatistics(
+        steps=len(times),
+        failures=failures,
+        iteration_limited=limited,
+        solve_time_median=float(np.median(t)),
+        solve_time_p99=float(np.percentile(t, 99)),
+        iterations_median=float(np.median(iterations)) if iterations else 0.0,
+    )
+
+
+class ReferencePreview:
+    """Reference rows (REFERENCE_FIELDS order, 11 columns) over a prediction horizon.
+
+    With a reference object (anything with ``sample(time) -> ReferenceSamples``) the
+    rows are sampled at ``t + k dt``, in blocks cached on the control grid. Without
+    one, the current row is extrapolated with its velocity and acceleration.
+    """
+
+    _BLOCK = 512
+
+    def __init__(self, horizon: int, dt: float, reference=None) -> None:
+        self.horizon, self.dt, self.reference = horizon, dt, reference
+        self._start: int | None = None
+        self._rows = np.zeros((0, 11))
+
+    def rows(self, t: float, row: np.ndarray) -> np.ndarray:
+        """The rows at ``t + k dt``, ``k = 0..N`` (N + 1, 11)."""
+        n = self.horizon
+        if self.reference is None:
+            tau = np.arange(n + 1)[:, None] * self.dt
+            rows = np.repeat(np.asarray(row, float)[None, :11], n + 1, axis=0)
+            rows[:, 0:3] += rows[:, 3:6] * tau + 0.5 * rows[:, 6:9] * tau**2
+            rows[:, 3:6] += rows[:, 6:9] * tau
+            rows[:, 9] += rows[:, 10] * tau[:, 0]
+            return rows
+        k = int(round(t / self.dt))
+        if abs(k * self.dt - t) > 1e-6 * max(1.0, abs(t)):
+            return self._sample(t + np.arange(n + 1) * self.dt)
+        if self._start is None or k < self._start or k + n >= self._start + len(self._rows):
+            self._start = k
+            self._rows = self._sample((k + np.arange(self._BLOCK + n + 1)) * self.dt)
+        i = k - self._start
+        return self._rows[i : i + n + 1]
+
+    def _sample(self, times: np.ndarray) -> np.ndarray:
+        return np.asarray(self.reference.sample(times).as_array(), dtype=float)
+
+
+class HoverModel:
+    """The vehicle linearised at hover (level, ``psi = 0``), discrete with the MPC step.
+
+    Inputs are the relative speed-squared deviations ``s_i = Omega_i^2 / Omega_h,i^2 - 1``,
+    so thrust and moments are linear in them and rotor speed limits are box limits.
+    The continuous model is :func:`rotoropt.linearize` at :func:`rotoropt.trim`'s hover,
+    extended by a constant acceleration disturbance ``d`` (6,) on the rows
+    :data:`DISTURBANCE_ROWS`, and discretised with a zero-order hold over ``dt``.
+    """
+
+    def __init__(self, model: Model, dt: float) -> None:
+        self.model, self.dt = model, dt
+        n = model.n_rotors
+        self.n_inputs = n
+        self.trim = trim(model)
+        self.omega_hover = self.trim.rotor_speed.copy()
+        continuous = linearize(model, self.trim, inputs="rotor_speed")
+        inject = np.zeros((12, 6))
+        inject[list(DISTURBANCE_ROWS), range(6)] = 1.0
+        # d Omega / d s = Omega_h / 2 at s = 0.
+        b_s = np.asarray(continuous.B) * (self.omega_hover / 2.0)[None, :]
+        augmented = control.ss(
+            continuous.A, np.hstack([b_s, inject]), np.eye(12), np.zeros((12, n + 6))
+        )
+        discrete = control.c2d(augmented, dt, method="zoh")
+        self.a_cont, self.b_cont, self.e_cont = np.asarray(continuous.A), b_s, inject
+        self.a = np.asarray(discrete.A)
+        self.b = np.asarray(discrete.B)[:, :n]
+        self.e = np.asarray(discrete.B)[:, n:]
+        self.inject = inject
+        # Attitude and inputs that give a wanted acceleration and no angular
+        # acceleration on the continuous linear model: [phi, theta, s] = M @ [acc - ...; 0].
+        rows = list(DISTURBANCE_ROWS)
+        lhs = np.hstack([self.a_cont[rows][:, [6, 7]], self.b_cont[rows]])
+        self.feedforward = np.linalg.pinv(lhs)
+        self.drag = self.a_cont[rows][:, 3:6]
+
+    def input_bounds(self, omega_min: float) -> tuple[np.ndarray, np.ndarray]:
+        """Box on ``s`` (n,) from ``[omega_min, omega_max]``."""
+        h2 = self.omega_hover**2
+        lower = np.minimum(omega_min, self.model.omega_max) ** 2 / h2 - 1.0
+        upper = self.model.omega_max**2 / h2 - 1.0
+        return lower, upper
+
+    def speeds(self, s: np.ndarray) -> np.ndarray:
+        """Rotor speeds (n,) rad/s from relative speed-squared deviations ``s``."""
+        return self.omega_hover * np.sqrt(np.maximum(1.0 + s, 0.0))
+
+    def targets_expr(self, state, rows, disturbance):
+        """Initial state, state and input references in heading coordinates (CasADi).
+
+        Parameters
+        ----------
+        state : (12, 1) measured state
+        rows : (N + 1, 11) reference rows (REFERENCE_FIELDS order)
+        disturbance : (6, 1) estimated constant accelerations (body axes)
+
+        Returns
+        -------
+        x0 : (12, 1) the state in heading coordinates (position 0, yaw 0)
+        x_ref : (N + 1, 12) state references
+        s_ref : (N + 1, n) input references: the attitude and inputs that make the
+            continuous linear model follow the reference acceleration (drag and the
+            disturbance included); body rates from the attitude differences.
+        """
+        n_rows = rows.shape[0]
+        psi = state[8]
+        rot = rot_z(psi)[:2, :2]
+        x0 = heading_state(state)
+        position = ca.horzcat(
+            (rows[:, 0:2] - ca.repmat(state[0:2].T, n_rows, 1)) @ rot.T,
+            rows[:, 2] - state[2],
+        )
+        velocity = ca.horzcat(rows[:, 3:5] @ rot.T, rows[:, 5])
+        accel = ca.horzcat(rows[:, 6:8] @ rot.T, rows[:, 8])
+        yaw = [wrap_expr(rows[0, 9] - psi)]
+        for k in range(1, n_rows):
+            yaw.append(yaw[-1] + wrap_expr(rows[k, 9] - rows[k - 1, 9]))
+        attitude, rates, inputs = self.feedforward_expr(velocity, accel, disturbance)
+        x_ref = ca.horzcat(position, velocity, attitude, ca.vertcat(*yaw), rates, rows[:, 10])
+        return x0, x_ref, inputs
+
+    def feedforward_expr(self, velocity, accel, disturbance):
+        """Roll, pitch, body rates and inputs that make the continuous linear model follow
+        the wanted accelerations (CasADi; rows are time steps ``dt`` apart).
+
+        ``velocity``, ``accel`` (K, 3) in the heading frame, ``disturbance`` (6, 1).
+        Returns ``attitude`` (K, 2), ``rates`` (K, 2) (roll and pitch rates from
+        differences of the attitude) and ``inputs`` (K, n).
+        """
+        n_rows = velocity.shape[0]
+        need = ca.horzcat(
+            accel - velocity @ ca.DM(self.drag[:3].T), -velocity @ ca.DM(self.drag[3:].T)
+        ) - ca.repmat(disturbance.T, n_rows, 1)
+        solution = need @ ca.DM(self.feedforward.T)
+        attitude = solution[:, 0:2]
+        if n_rows > 1:
+            diff = (attitude[1:, :] - attitude[:-1, :]) / self.dt
+            rates = ca.vertcat(diff[0, :], diff)
+        else:
+            rates = ca.DM.zeros(1, 2)
+        return attitude, rates, solution[:, 2:]
+
+
+def heading_state(state):
+    """The 12-state in heading coordinates (CasADi): position 0, yaw 0, and the velocity
+    in the heading frame, ``Rz(psi) R_bn v_b = R_bn(phi, theta, 0) v_b``, so that the
+    position rate is exactly the velocity state (body velocities differ from it at
+    second order in the tilt, which biases the height on a steady curve)."""
+    velocity = rotation_inertial_from_body(state[6], state[7], 0) @ state[3:6]
+    return ca.vertcat(ca.DM.zeros(3, 1), velocity, state[6:8], 0, state[9:12])
+
+
+def wrap_expr(angle):
+    """Wrap a CasADi angle expression (rad) to ``[-pi, pi]`` through ``atan2``."""
+    return ca.atan2(ca.sin(angle), ca.cos(angle))
+
+
+class BufferedFunction:
+    """A CasADi Function called through preallocated numpy buffers (about 1 us per call).
+
+    Inputs and outputs are flat float arrays (column-major for matrices). Assign to
+    :attr:`args` ``[i][:]`` and read :attr:`results` ``[j]`` after :meth:`__call__`; the
+    result arrays are reused, copy them to keep them.
+    """
+
+    def __init__(self, function: ca.Function) -> None:
+        self.function = function
+        self._buffer, self._trigger = function.buffer()
+        self.args = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
+        self.results = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
+        for i, a in enumerate(self.args):
+            self._buffer.set_arg(i, memoryview(a))
+        for i, r in enumerate(self.results):
+            self._buffer.set_res(i, memoryview(r))
+
+    def __call__(self, *values) -> list[np.ndarray]:
+        for target, value in zip(self.args, values, strict=False):
+            target[:] = value
+        self._trigger()
+        return self.results

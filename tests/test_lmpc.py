@@ -1,0 +1,214 @@
+"""Linear MPC: LQR equivalence, constraints in closed loop, offset-free tracking."""
+
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+import scipy.linalg
+
+import rotoropt
+from rotoropt._frames import rotation_inertial_from_body
+from rotoropt._lmpc import LinearMpc
+from rotoropt._mpc_common import SOFT_ROWS, MpcConfig
+from rotoropt._references import circle
+
+# Steps per control period of the local test plant (RK4 at 2 ms inside a 20 ms period).
+_SUBSTEPS = 10
+
+
+def plant_step(model, dt, *, mass_scale=1.0):
+    """Plant: RK4 of Model.dynamics_param over one control period, with wind and parameters."""
+    p = np.array(model.parameters.values, dtype=float)
+    p[model.parameters.index("mass")] *= mass_scale
+    step = rotoropt.explicit_rk_step(model.dynamics_param, dt, substeps=_SUBSTEPS)
+    return lambda x, omega, wind: np.asarray(step(x, omega, wind, p), dtype=float).ravel()
+
+
+def fly_local(mpc, x0, duration, *, reference_row=None, wind=(0, 0, 0), mass_scale=1.0, log=None):
+    """A plain closed loop (zero-order hold at the MPC rate); returns states (K + 1, 12)."""
+    dt = 1.0 / mpc.rate
+    step = plant_step(mpc.model, dt, mass_scale=mass_scale)
+    row = np.zeros(11) if reference_row is None else np.asarray(reference_row, float)
+    x, states = np.asarray(x0, float), [np.asarray(x0, float)]
+    mpc.reset()
+    for k in range(int(round(duration / dt))):
+        omega = mpc(k * dt, x, row)
+        if log is not None:
+            log.append((x.copy(), omega, mpc.last_step))
+        x = step(x, omega, np.asarray(wind, float))
+        states.append(x)
+    return np.array(states)
+
+
+@pytest.fixture(scope="module")
+def crazyflie(models):
+    return models("crazyflie")
+
+
+def test_unconstrained_solution_is_the_lqr(crazyflie):
+    """With limits far away and a hold reference, the first MPC input is -K e (dlqr)."""
+    # Tight solver tolerance and no caps: the comparison is against the exact QP optimum.
+    config = MpcConfig(
+        tolerance=1e-10,
+        max_iter=200000,
+        time_limit=0.0,
+        max_tilt=1.5,
+        max_speed=1e3,
+        max_vertical_speed=1e3,
+        disturbance_time_constant=None,
+    )
+    mpc = LinearMpc(crazyflie, config=config)
+    hover = mpc.hover
+    q = config.weights.state_matrix()
+    r = config.weights.input * np.eye(4)
+    p_dare = scipy.linalg.solve_discrete_are(hover.a, hover.b, q, r)
+    gain = np.linalg.solve(r + hover.b.T @ p_dare @ hover.b, hover.b.T @ p_dare @ hover.a)
+    # Small state (inputs stay inside the rotor box), with tilt and a yaw.
+    x = np.array([0.03, -0.02, 0.01, 0.05, -0.04, 0.02, 0.02, -0.015, 0.3, 0.1, -0.05, 0.02])
+    step = mpc.solve(x, np.zeros((config.horizon + 1, 11)))
+    # Error state in heading coordinates: position and velocity turned by Rz(psi).
+    heading = rotation_inertial_from_body(x[6], x[7], 0.0)
+    velocity = np.asarray(ca.DM(heading) @ x[3:6]).ravel()
+    c, s = math.cos(x[8]), math.sin(x[8])
+    position = np.array([c * x[0] + s * x[1], -s * x[0] + c * x[1], x[2]])
+    error = np.concatenate([position, velocity, x[6:12]])
+    expected = -gain @ error
+    # The rotor box is inactive (strictly inside), so the QP is unconstrained.
+    assert np.all((step.inputs > mpc._s_low + 0.1) & (step.inputs < mpc._s_high - 0.1))
+    # OSQP at eps 1e-10 on a problem with inputs of order 0.1: 1e-7 covers its residuals.
+    np.testing.assert_allclose(step.inputs[0], expected, rtol=0, atol=1e-7)
+    assert step.failed is False
+
+
+def test_terminal_weight_is_the_riccati_solution(crazyflie):
+    mpc = LinearMpc(crazyflie)
+    hover, q = mpc.hover, mpc.config.weights.state_matrix()
+    r = mpc.config.weights.input * np.eye(4)
+    p = mpc.terminal
+    residual = (
+        hover.a.T @ p @ hover.a
+        - p
+        - hover.a.T
+        @ p
+        @ hover.b
+        @ np.linalg.solve(r + hover.b.T @ p @ hover.b, hover.b.T @ p @ hover.a)
+        + q
+    )
+    # DARE residual relative to |P| at rounding level of scipy's Schur solver.
+    assert np.max(np.abs(residual)) < 1e-8 * np.max(np.abs(p))
+
+
+def test_constraints_hold_in_closed_loop(crazyflie):
+    """A 3 m step with tight tilt and speed limits: inputs inside the rotor box exactly,
+    every plan within its soft limits up to its slack, the flight near the limits."""
+    # No wall-time cap, so that the test does not depend on the machine's load.
+    config = MpcConfig(
+        max_tilt=math.radians(12),
+        max_speed=1.0,
+        max_vertical_speed=0.5,
+        time_limit=0.0,
+        max_iter=4000,
+    )
+    mpc = LinearMpc(crazyflie, config=config)
+    x0 = np.zeros(12)
+    x0[2] = -1.0
+    row = np.zeros(11)
+    row[0:3] = (3.0, 0.0, -2.0)
+    log = []
+    states = fly_local(mpc, x0, 6.0, reference_row=row, log=log)
+    omega = np.array([entry[1] for entry in log])
+    assert np.all(omega <= crazyflie.omega_max * (1 + 1e-12))
+    assert np.all(omega >= 0)
+    # The rotor box is active at some point (the step is aggressive).
+    assert np.any(omega >= crazyflie.omega_max * (1 - 1e-6)) or np.any(omega <= 1e-6)
+    limits = config.soft_limits()
+    solved = [step for _, _, step in log if step.status == "solved"]
+    assert len(solved) == len(log)
+    for step in solved:
+        predicted = mpc.prediction(step)[:, list(SOFT_ROWS)]
+        # The slack bounds each violation, up to the QP's primal residual (the solver
+        # tolerance); 1e-12 for rounding.
+        margin = step.residual + 1e-12
+        assert np.all(np.abs(predicted) <= limits + np.abs(step.slack) + margin)
+        # The plan meets the rotor box to the same residual.
+        assert np.all(step.inputs >= mpc._s_low - margin)
+        assert np.all(step.inputs <= mpc._s_high + margin)
+    tilt = np.max(np.abs(states[:, 6:8]))
+    # The plant is nonlinear and the limit soft: allow 2 degrees over the 12 degree limit.
+    assert tilt < config.max_tilt + math.radians(2)
+    assert np.max(np.abs(states[:, 3])) < 1.2 * config.max_speed
+    assert mpc.statistics().failures == 0
+
+
+def test_solver_failure_applies_shifted_plan(crazyflie):
+    """One iteration can not solve the QP: the iterate is used and counted, never NaN."""
+    mpc = LinearMpc(crazyflie, config=MpcConfig(max_iter=1, time_limit=0.0))
+    x = np.zeros(12)
+    x[0] = 0.5
+    step = mpc.solve(x, np.zeros((21, 11)))
+    assert np.all(np.isfinite(step.omega))
+    assert mpc.statistics().iteration_limited == 1
+    # A genuine failure (NaN data) falls back to the shifted plan and is recorded.
+    before = mpc._plan.copy()
+    bad = x.copy()
+    bad[3] = np.nan
+    step = mpc.solve(bad, np.zeros((21, 11)))
+    assert step.failed and mpc.statistics().failures == 1
+    np.testing.assert_array_equal(step.inputs[:-1], before[1:])
+
+
+@pytest.mark.parametrize("case", ["wind", "mass"])
+def test_offset_free(models, case):
+    """Hummingbird (body and rotor drag) in 5 m/s wind, or 20 % heavier than its model:
+    no steady-state position error while holding."""
+    model = models("hummingbird")
+    mpc = LinearMpc(model)
+    x0 = np.zeros(12)
+    x0[2] = -2.0
+    row = np.zeros(11)
+    row[2] = -2.0
+    wind = (4.0, 3.0, 0.0) if case == "wind" else (0.0, 0.0, 0.0)
+    states = fly_local(mpc, x0, 8.0, reference_row=row, wind=wind,
+                       mass_scale=1.2 if case == "mass" else 1.0)  # fmt: skip
+    error = np.linalg.norm(states[-50:, 0:3] - row[0:3], axis=1)
+    # The disturbance estimate converges with a 0.1 s time constant; after 7 s the
+    # remaining error is far below 1 mm (without the estimate it is centimetres).
+    assert np.max(error) < 1e-4
+    assert np.linalg.norm(mpc.disturbance) > 0.1
+
+
+def test_circle_tracking_crazyflie(crazyflie):
+    """Radius 1 m, 0.2 Hz circle: position RMSE under 1 cm (issue 6 acceptance)."""
+    reference = circle(1.0, 5.0, center=(0.0, 0.0, -1.0))
+    mpc = LinearMpc(crazyflie, reference=reference)
+    x0 = np.zeros(12)
+    x0[0], x0[2] = 1.0, -1.0
+    states = fly_local(mpc, x0, 10.0)
+    time = np.arange(len(states)) / mpc.rate
+    error = np.linalg.norm(states[:, 0:3] - reference.sample(time).position, axis=1)
+    rmse = math.sqrt(np.mean(error**2))
+    assert rmse < 0.01
+    assert mpc.statistics().failures == 0
+
+
+def test_yaw_is_handled_in_any_heading(crazyflie):
+    """A hold at yaw 170 deg from yaw -170 deg turns 20 deg (through +-180), not 340."""
+    mpc = LinearMpc(crazyflie)
+    x0 = np.zeros(12)
+    x0[8] = math.radians(-170)
+    row = np.zeros(11)
+    row[9] = math.radians(170)
+    states = fly_local(mpc, x0, 3.0, reference_row=row)
+    yaw = np.unwrap(states[:, 8])
+    assert np.min(yaw) > math.radians(-195)
+    error = math.remainder(states[-1, 8] - row[9], 2 * math.pi)
+    assert abs(error) < 1e-3
+    assert np.max(np.abs(states[-1, 0:3])) < 1e-3
+
+
+def test_config_rejects_bad_values():
+    with pytest.raises(ValueError, match="horizon"):
+        MpcConfig(horizon=0)
+    with pytest.raises(ValueError, match="max_tilt"):
+        MpcConfig(max_tilt=2.0)
