@@ -2,7 +2,7 @@
 
 ``ClosedLoop.period`` advances one outer period: one outer update (position and
 velocity loops), ``inner_per_outer`` inner updates (attitude, rate, allocation), each
-followed by ``steps_per_inner`` physics steps (speed loop + RK4 of the model), with
+followed by ``steps_per_inner`` physics steps (speed loop + explicit RK of the model), with
 every controller output held in between (zero-order hold). ``period.mapaccum(N)``
 runs N periods in one call. Gains, plant parameters ``p`` and the controller's own
 model parameters ``p_ctrl`` are inputs, so one Function (and one compiled library)
@@ -21,7 +21,7 @@ from functools import cached_property
 import casadi as ca
 
 from ._gains import GAIN_NAMES, PidGains
-from ._integrators import RK4, explicit_rk_step
+from ._integrators import EULER, HEUN, RK3, RK4, ButcherTableau, explicit_rk_step
 from ._model import Model
 from ._motor import steady_state_speed
 from ._pid import (
@@ -32,7 +32,7 @@ from ._pid import (
     speed_loop_voltage,
 )
 
-__all__ = ["ClosedLoop", "LOG_COLUMNS", "TOTAL_NAMES", "whole_multiple"]
+__all__ = ["ClosedLoop", "LOG_COLUMNS", "TOTAL_NAMES", "integrator", "whole_multiple"]
 
 TOTAL_NAMES = ("energy", "saturated_time")
 """Accumulated along a run: electrical energy (J) and time with the allocation saturated (s)."""
@@ -41,6 +41,18 @@ LOG_COLUMNS = ("state", "voltage", "current", "power", "omega_cmd", "saturated",
 """Groups of rows of the per-step log, in order."""
 
 _OPTIONS = {"cse": True}
+
+
+_TABLEAUS = {t.name: t for t in (EULER, HEUN, RK3, RK4)}
+
+
+def integrator(tableau: ButcherTableau | str) -> ButcherTableau:
+    """A Butcher tableau by name (``"heun"``, ``"rk3"``, ``"rk4"``, ``"euler"``) or as given."""
+    if isinstance(tableau, ButcherTableau):
+        return tableau
+    if tableau not in _TABLEAUS:
+        raise ValueError(f"integrator = {tableau!r}: choose one of {sorted(_TABLEAUS)}")
+    return _TABLEAUS[tableau]
 
 
 def whole_multiple(period: float, dt: float, what: str) -> int:
@@ -76,6 +88,9 @@ class ClosedLoop:
         (rotor speeds follow the command at once).
     log : bool
         Whether :attr:`period` also returns the per-step log (``False`` for batches).
+    tableau : ButcherTableau
+        Integrator of the physics step (RK4 by default; see ``docs/closed-loop.md``
+        for the measured accuracy of cheaper ones).
     """
 
     def __init__(
@@ -87,6 +102,7 @@ class ClosedLoop:
         dt: float = 1e-3,
         motors: bool = True,
         log: bool = True,
+        tableau: ButcherTableau | str = "heun",
     ) -> None:
         if not (dt > 0 and math.isfinite(dt)):
             raise ValueError(f"dt = {dt!r}: the step must be a positive time in seconds")
@@ -94,6 +110,7 @@ class ClosedLoop:
         self.dt = float(dt)
         self.motors = bool(motors)
         self.log = bool(log)
+        self.tableau = integrator(tableau)
         self.steps_per_inner = whole_multiple(1 / inner_rate, dt, "the inner period")
         self.inner_per_outer = whole_multiple(1 / outer_rate, 1 / inner_rate, "the outer period")
         self.steps = self.steps_per_inner * self.inner_per_outer
@@ -134,7 +151,7 @@ class ClosedLoop:
     @cached_property
     def _rk(self) -> ca.Function:
         f = self.model.dynamics_motors_param if self.motors else self.model.dynamics_param
-        return explicit_rk_step(f, self.dt, RK4)
+        return explicit_rk_step(f, self.dt, self.tableau)
 
     @cached_property
     def _motor_inverse(self) -> ca.Function:
@@ -257,5 +274,51 @@ class ClosedLoop:
             names_out.append("log")
         return ca.Function(self._name("pid_period"), ins, outs, names_in, names_out, _OPTIONS)
 
+    def plant_log_layout(self) -> dict[str, slice]:
+        """``group -> rows`` of the log of :meth:`plant_period`."""
+        s = self.sizes
+        out, k = {}, 0
+        for name, size in zip(
+            ("state", "voltage", "current", "power", "omega_cmd"),
+            (s.nx, s.n_rotors, s.n_rotors, 1, s.n_rotors),
+            strict=True,
+        ):
+            out[name] = slice(k, k + size)
+            k += size
+        return out
+
+    def plant_period(self, steps: int) -> ca.Function:
+        """``steps`` physics steps under a held rotor-speed command (for Python controllers).
+
+        ``(x, omega_cmd[n], motor_gain, p, p_ctrl, wind[3 steps]) -> (x_next, log)``, the
+        log (rows of :meth:`plant_log_layout`, steps).
+        """
+        store = self.__dict__.setdefault("_plant_periods", {})
+        if steps in store:
+            return store[steps]
+        sym, s = self.model.symbol, self.sizes
+        x_in = sym.sym("x", s.nx)
+        omega_cmd = sym.sym("omega_cmd", s.n_rotors)
+        gain = sym.sym("motor_gain")
+        p = sym.sym("p", s.n_params)
+        pc = sym.sym("p_ctrl", s.n_params)
+        wind = sym.sym("wind", 3 * steps)
+        x, columns = x_in, []
+        for k in range(steps):
+            x, volts, current, power = self._physics_step(
+                x, omega_cmd, gain, wind[3 * k : 3 * k + 3], p, pc
+            )
+            columns.append(ca.vertcat(x, volts, current, power, omega_cmd))
+        store[steps] = ca.Function(
+            self._name(f"plant_x{steps}"),
+            [x_in, omega_cmd, gain, p, pc, wind],
+            [x, ca.horzcat(*columns)],
+            ["x", "omega_cmd", "motor_gain", "p", "p_ctrl", "wind"],
+            ["x_next", "log"],
+            _OPTIONS,
+        )
+        return store[steps]
+
     def _name(self, kind: str) -> str:
-        return f"{kind}_{self.model.n_rotors}r_{'motors' if self.motors else 'ideal'}"
+        kind = f"{kind}_{self.model.n_rotors}r_{'motors' if self.motors else 'ideal'}"
+        return kind if self.tableau.name == "rk4" else f"{kind}_{self.tableau.name}"

@@ -42,3 +42,7 @@ class NonEquilibriumWarning(UserWarning):
 
 class GainsError(ValueError):
     """Controller gains are invalid: the message names the file, key and value."""
+
+
+class CompileError(RuntimeError):
+    """The C compiler failed on generated code; the message holds its output."""

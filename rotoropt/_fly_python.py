@@ -1,0 +1,93 @@
+"""Flights with a controller written in Python (see :class:`rotoropt.Controller`).
+
+The controller is called at its own rate; between calls the plant (speed loop and
+RK4 steps under the held command) runs as one CasADi Function, compiled when possible.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._closed_loop import whole_multiple
+from ._errors import SimulationError
+from ._flight_result import FlightResult
+from ._gains import default_gains
+
+
+def fly_python(
+    model, reference, controller, gains, disturbances, duration, dt, motors, x0, compiled, tableau
+) -> FlightResult:
+    """:func:`rotoropt.fly` for a Python :class:`~rotoropt.Controller` (same arguments)."""
+    from ._fly import (
+        build_result,
+        controller_info,
+        first_bad,
+        initial_state,
+        loop_for,
+        raise_diverged,
+        runner,
+        sample_inputs,
+        start_row,
+    )
+
+    rate = float(getattr(controller, "rate", 0.0))
+    if not (rate > 0 and np.isfinite(rate)):
+        raise ValueError(f"controller.rate = {rate!r}: must be a positive rate in Hz")
+    if not callable(controller) or not callable(getattr(controller, "reset", None)):
+        raise TypeError("controller must be callable and have reset(model, x0) (see Controller)")
+    steps = whole_multiple(1 / rate, dt, "the controller period 1/rate")
+    gains = gains if gains is not None else default_gains(model, dt=dt)
+    loop = loop_for(model, gains, dt, motors, log=True, tableau=tableau)
+    periods = max(1, int(round(duration * rate)))
+    time, ref, dist = sample_inputs(model, reference, disturbances, periods * steps, dt)
+    x = x_start = initial_state(model, x0, start_row(reference, ref[0]), motors)
+    plant = runner(loop, f"plant_{steps}", lambda: loop.plant_period(steps), compiled)
+    if callable(getattr(controller, "set_reference", None)):
+        controller.set_reference(reference)
+    controller.reset(model, x.copy())
+    n, omega_max = model.n_rotors, model.omega_max
+    motor_gain, pc = gains["motor_p"], model.parameters.values
+    wind = dist.wind.reshape(periods, 3 * steps)
+    logs, saturated = [], np.zeros(periods * steps, dtype=bool)
+    for j in range(periods):
+        k = j * steps
+        measured = x.copy()
+        measured[:12] += dist.noise[k]
+        command = np.asarray(controller(float(time[k]), measured, ref[k].copy()), dtype=float)
+        command = command.ravel()
+        if command.shape != (n,) or not np.all(np.isfinite(command)):
+            raise SimulationError(
+                f"controller returned {command.tolist()} at t = {time[k]:.4g} s; expected "
+                f"{n} finite rotor speeds (rad/s)",
+                time=float(time[k]),
+            )
+        clipped = np.clip(command, 0.0, omega_max)
+        saturated[k : k + steps] = np.any(clipped != command)
+        out = plant(x, clipped, motor_gain, dist.parameters[k], pc, wind[j])
+        log = np.asarray(out[1], dtype=float)
+        x = np.asarray(out[0], dtype=float).ravel()
+        logs.append(log)
+        if not (np.all(np.isfinite(x)) and abs(x[7]) < 1.5):
+            states = np.vstack([x_start, np.hstack(logs)[: loop.sizes.nx].T])
+            bad = first_bad(states)
+            if bad is not None:
+                raise_diverged(model.vehicle.name, time, states, bad[0], bad[1])
+    log = np.hstack(logs).T
+    states = np.vstack([x_start, log[:, : loop.sizes.nx]])
+    bad = first_bad(states)
+    if bad is not None:
+        raise_diverged(model.vehicle.name, time, states, bad[0], bad[1])
+    return build_result(
+        model,
+        type(controller).__name__,
+        time,
+        ref,
+        x_start,
+        log,
+        loop.plant_log_layout(),
+        loop,
+        saturated=saturated,
+        idle=0.0,
+        reference=reference,
+        info=controller_info(controller),
+    )

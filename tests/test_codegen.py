@@ -1,0 +1,114 @@
+"""C code generation of the closed loop: the compiled run, the SX virtual machine and a plain
+Python loop over the same period Function agree; the disk cache is keyed by the code."""
+
+import os
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import rotoropt
+from rotoropt import _codegen
+from rotoropt._fly import fly, initial_controller_state, initial_state, loop_for
+from rotoropt._gains import default_gains
+from rotoropt.references import step
+
+pytestmark = pytest.mark.skipif(_codegen.compiler() is None, reason="no C compiler")
+
+
+@pytest.fixture(scope="module", autouse=True)
+def cache(tmp_path_factory):
+    """A private library cache for this module (never ~/.cache)."""
+    folder = tmp_path_factory.mktemp("rotoropt-cache")
+    old = os.environ.get("ROTOROPT_CACHE_DIR")
+    os.environ["ROTOROPT_CACHE_DIR"] = str(folder)
+    yield folder
+    if old is None:
+        del os.environ["ROTOROPT_CACHE_DIR"]
+    else:
+        os.environ["ROTOROPT_CACHE_DIR"] = old
+
+
+@pytest.fixture(scope="module")
+def model():
+    return rotoropt.Model(rotoropt.load_vehicle("hummingbird"))
+
+
+def _python_loop(model, reference, duration):
+    """The flight as a Python loop calling the one-period Function (no mapaccum)."""
+    gains = default_gains(model)
+    loop = loop_for(model, gains, 1e-3, True, log=True)
+    periods = int(round(duration / loop.period_time))
+    starts = np.arange(periods) * loop.period_time
+    refs = reference.sample(starts).as_array()
+    start = refs[0].copy()
+    start[0:3] = reference.step_from
+    x = initial_state(model, None, start, True)
+    xc = initial_controller_state(loop, x, start, rotoropt.hover_rotor_speeds(model))
+    totals, states = np.zeros(2), [x]
+    p = model.parameters.values
+    for j in range(periods):
+        out = loop.period(
+            x,
+            xc,
+            totals,
+            refs[j],
+            gains.vector(),
+            p,
+            p,
+            np.zeros(3 * loop.steps),
+            np.ones(model.n_rotors),
+            np.zeros(12 * loop.inner_per_outer),
+        )
+        x, xc, totals = (np.asarray(v, dtype=float).ravel() for v in out[:3])
+        states.append(x)
+    return np.array(states)
+
+
+def test_compiled_vm_and_python_loop_agree(model):
+    reference = step((1.0, -0.5, -1.0))
+    compiled = fly(model, reference, duration=3.0, compiled=True)
+    vm = fly(model, reference, duration=3.0, compiled=False)
+    python = _python_loop(model, reference, 3.0)
+    # Same operations in the same order (no fused multiply-add, -ffp-contract=off): the runs
+    # agree to rounding; 1e-9 is the issue's bound.
+    np.testing.assert_allclose(compiled.state, vm.state, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(compiled.state[::10], python, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(compiled.energy, vm.energy, rtol=1e-12)
+
+
+def test_cache_is_reused_and_keyed_by_code(model, cache):
+    loop = loop_for(model, default_gains(model), 1e-3, True, log=True)
+    first, second = {}, {}
+    _codegen.compile_function(loop.period, timings=first)
+    _codegen.compile_function(loop.period, timings=second)
+    assert second["compile"] == 0.0 and second["library"] == first["library"]
+    assert os.path.dirname(first["library"]) == str(cache)
+    # Same name, other code: another library; both evaluate as their SX originals.
+    x = ca.SX.sym("x")
+    libraries = set()
+    for k in (2.0, 3.0):
+        tiny, timings = ca.Function("tiny", [x], [k * ca.sin(x)]), {}
+        compiled = _codegen.compile_function(tiny, timings=timings)
+        libraries.add(timings["library"])
+        assert float(compiled(0.3)) == float(tiny(0.3))
+    assert len(libraries) == 2
+
+
+def test_without_compiler_falls_back_to_the_vm(model, monkeypatch):
+    monkeypatch.setattr(_codegen, "compiler", lambda: None)
+    import rotoropt._fly as fly_module
+
+    monkeypatch.setattr(fly_module, "compile_function", _codegen.compile_function)
+    fresh = rotoropt.Model(model.vehicle)  # no Functions cached for it yet
+    result = fly(fresh, step((0.5, 0, 0)), duration=1.0)
+    assert np.all(np.isfinite(result.state))
+    fresh2 = rotoropt.Model(model.vehicle)
+    with pytest.raises(RuntimeError, match="no C compiler"):
+        fly(fresh2, step((0.5, 0, 0)), duration=1.0, compiled=True)
+
+
+def test_compile_error_is_reported(model, monkeypatch, tmp_path):
+    loop = loop_for(model, default_gains(model), 1e-3, True, log=True)
+    with pytest.raises(rotoropt.CompileError, match="failed"):
+        _codegen.compile_function(loop.period, flags=("-no-such-flag",), directory=tmp_path)
