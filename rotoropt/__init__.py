@@ -11,9 +11,6 @@ Allocation
 Integration and simulation
     :class:`ButcherTableau` (:data:`RK4` and others), :func:`explicit_rk_step`,
     :func:`cvodes_step`, :func:`simulate`.
-Closed loop
-    :func:`fly`, :func:`fly_batch`, :class:`FlightResult`, :class:`Controller`,
-    :class:`PidGains`, :func:`default_gains`, :func:`load_gains`, :func:`save_gains`.
 Physics building blocks
     :mod:`rotoropt.physics`: frames, propeller, motor, aerodynamics, rigid body.
 
@@ -38,24 +35,12 @@ from ._disturbances import RotorFault as RotorFault
 from ._disturbances import SensorNoise as SensorNoise
 from ._disturbances import Turbulence as Turbulence
 from ._errors import AllocationError as AllocationError
-from ._errors import CompileError as CompileError
-from ._errors import GainsError as GainsError
 from ._errors import GimbalLockError as GimbalLockError
 from ._errors import NonEquilibriumWarning as NonEquilibriumWarning
 from ._errors import SimulationError as SimulationError
 from ._errors import TrajectoryError as TrajectoryError
 from ._errors import TrimError as TrimError
 from ._errors import VehicleError as VehicleError
-from ._flight_result import BatchResult as BatchResult
-from ._flight_result import FlightResult as FlightResult
-from ._fly import Controller as Controller
-from ._fly import fly as fly
-from ._fly_batch import fly_batch as fly_batch
-from ._gains import GainLayout as GainLayout
-from ._gains import PidGains as PidGains
-from ._gains import default_gains as default_gains
-from ._gains import load_gains as load_gains
-from ._gains import save_gains as save_gains
 from ._integrators import EULER as EULER
 from ._integrators import HEUN as HEUN
 from ._integrators import RK3 as RK3

@@ -199,6 +199,10 @@ class LinearMpc:
         self._solver.solve(raise_error=False)
 
     # --------------------------------------------------------------- running
+    def set_reference(self, reference) -> None:
+        """Preview ``reference`` (``sample(time)``) over the horizon from now on."""
+        self.preview = ReferencePreview(self.config.horizon, self.config.dt, reference)
+
     def reset(self, model: Model | None = None, x0: np.ndarray | None = None) -> None:
         """Forget the previous plan, the disturbance estimate and the statistics.
 

@@ -35,7 +35,7 @@ def fly_local(mpc, x0, duration, *, reference_row=None, wind=(0, 0, 0), mass_sca
     for k in range(int(round(duration / dt))):
         omega = mpc(k * dt, x, row)
         if log is not None:
-            log.append((x.copy(), omega, mpc.last_step))
+            log.append((x.copy(), omega, getattr(mpc, "last_step", None)))
         x = step(x, omega, np.asarray(wind, float))
         states.append(x)
     return np.array(states)

@@ -1,0 +1,232 @@
+"""The structured Gauss-Newton QP of a multiple-shooting problem, solved with OSQP.
+
+Variables ``w = (x_0..x_N, s_0..s_{N-1}, sigma_1..sigma_N)``. The stage ``k`` terms
+depend only on ``(x_k, s_k, x_{k+1})``, so one CasADi stage Function, mapped over the
+horizon, gives every Jacobian block; numpy scatters the blocks into the fixed
+sparsity of OSQP's ``P`` and ``A`` (set up once), and each SQP step only replaces
+values (``update``), which refactorises the KKT matrix but never re-analyses it.
+
+Cost: ``sum_k |W_k e(x_{k+1}, r_{k+1})|^2 + r |s_k - s_ref,k|^2 + rho |sigma_k|^2``;
+constraints: ``x_0 = x0``, ``x_{k+1} = F(x_k, s_k, d)``, ``s_min <= s_k <= s_max``,
+``|c(x_{k+1}) - sigma_k| <= limits``.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from ._mpc_common import BufferedFunction
+
+__all__ = ["ShootingQp"]
+
+_OK = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
+_CAPPED = (osqp.SolverStatus.OSQP_MAX_ITER_REACHED, osqp.SolverStatus.OSQP_TIME_LIMIT_REACHED)
+
+
+def _compile(function: ca.Function) -> ca.Function | None:
+    """``function`` compiled and cached by :mod:`rotoropt._codegen`, or ``None``."""
+    try:
+        from ._codegen import compile_function
+    except ImportError:  # pragma: no cover - the code generator is optional
+        return None
+    return compile_function(function)
+
+
+def _pattern(rows, cols, sources, shape, *, upper=False):
+    """CSC pattern of COO entries, and for each CSC entry the index of its source value."""
+    rows, cols, sources = (np.concatenate(v) for v in (rows, cols, sources))
+    if upper:
+        keep = rows <= cols
+        rows, cols, sources = rows[keep], cols[keep], sources[keep]
+    tags = sp.csc_matrix((np.arange(1, len(rows) + 1, dtype=float), (rows, cols)), shape=shape)
+    tags.sort_indices()
+    if tags.nnz != len(rows):
+        raise RuntimeError("internal: duplicate entries in the QP pattern")
+    order = tags.data.astype(int) - 1
+    return tags, sources[order]
+
+
+class ShootingQp:
+    """One Gauss-Newton SQP step of a multiple-shooting MPC at a time.
+
+    Parameters
+    ----------
+    step : casadi.Function
+        ``F(x, s, d) -> x_next``, the discrete dynamics.
+    error : callable
+        ``error(x, ref) -> e`` (CasADi), the state error weighted in the cost.
+    soft : callable
+        ``soft(x) -> c`` (CasADi), the quantities with soft limits.
+    weights : (N, n_e, n_e) array
+        Square roots ``W_k`` of the state weights (the last one the terminal weight).
+    input_weight, slack_weight : float
+    box : ((n,), (n,)) arrays
+        Input bounds; ``limits`` (n_c,) the soft limits.
+    settings : dict
+        OSQP settings.
+    compiled : bool, optional
+        Compile the stage Jacobians to C (cached on disk): ``None`` when a compiler is
+        there, ``True`` to require it, ``False`` for CasADi's SX virtual machine.
+    """
+
+    def __init__(self, step, error, soft, weights, input_weight, slack_weight, box, limits,
+                 settings, *, compiled: bool | None = None) -> None:  # fmt: skip
+        horizon, n_e, _ = weights.shape
+        n_x, n = step.size1_in(0), step.size1_in(1)
+        n_d = step.size1_in(2)
+        sym = ca.SX
+        xk, sk, xn = sym.sym("xk", n_x), sym.sym("sk", n), sym.sym("xn", n_x)
+        ref, d, w_sqrt = sym.sym("ref", n_e), sym.sym("d", n_d), sym.sym("w", n_e, n_e)
+        defect = xn - step(xk, sk, d)
+        residual = w_sqrt @ error(xn, ref)
+        j_e = ca.jacobian(residual, xn)
+        c = soft(xn)
+        n_c = c.numel()
+        stage = ca.Function(
+            "shooting_stage",
+            [xk, sk, xn, ref, d, w_sqrt],
+            [
+                ca.densify(v)
+                for v in (
+                    ca.jacobian(defect, xk),
+                    ca.jacobian(defect, sk),
+                    defect,
+                    j_e.T @ j_e,
+                    j_e.T @ residual,
+                    c,
+                    ca.jacobian(c, xn),
+                )
+            ],
+        )
+        mapped = stage.map("shooting_stages", "serial", horizon, [4], [])
+        self.compiled = False
+        if compiled is not False:
+            built = _compile(mapped)
+            if built is None and compiled:
+                raise RuntimeError("compiled=True, but no C compiler was found (set $CC)")
+            if built is not None:
+                mapped, self.compiled = built, True
+        self._stages = BufferedFunction(mapped)
+        self._stages.args[5][:] = np.concatenate([wk.ravel(order="F") for wk in weights])
+        self.horizon, self.n_x, self.n, self.n_c = horizon, n_x, n, n_c
+        self.sizes = (n_x * (horizon + 1), n * horizon, n_c * horizon)
+        self._input_weight, self._slack_weight = input_weight, slack_weight
+        self._box = (np.tile(box[0], horizon), np.tile(box[1], horizon))
+        self._limits = np.tile(limits, horizon)
+        self._build_patterns()
+        self._setup(settings)
+
+    # --------------------------------------------------------------- layout
+    def _build_patterns(self) -> None:
+        horizon, n_x, n, n_c = self.horizon, self.n_x, self.n, self.n_c
+        o_s, o_c = self.sizes[0], self.sizes[0] + self.sizes[1]
+        n_w = sum(self.sizes)
+        # Value vector per step: [1, -1, jac_x, jac_s, hess, soft_jac, r, rho] (see _values).
+        sizes = [1, 1, n_x * n_x * horizon, n_x * n * horizon, n_x * n_x * horizon]
+        sizes += [n_c * n_x * horizon, 1, 1]
+        start = np.cumsum([0, *sizes])
+        one, minus, jx, js, hx, cx, rw, sw = start[:8]
+
+        def block(k_rows, k_cols, rows0, cols0, base, nr, nc):
+            i, j = np.meshgrid(np.arange(nr), np.arange(nc), indexing="ij")
+            # Column-major blocks of a (nr, nc * N) mapped output: entry (i, nc k + j).
+            src = base + (k_cols * nc + j) * nr + i
+            return (rows0 + i).ravel(), (cols0 + j).ravel(), src.ravel()
+
+        rows, cols, srcs = [], [], []
+
+        def add(r, c, s):
+            rows.append(np.asarray(r).ravel())
+            cols.append(np.asarray(c).ravel())
+            srcs.append(np.broadcast_to(np.asarray(s), np.asarray(r).shape).ravel())
+
+        add(np.arange(n_x), np.arange(n_x), one)  # x_0 = x0
+        for k in range(horizon):
+            r0 = n_x * (k + 1)
+            add(*block(k, k, r0, n_x * k, jx, n_x, n_x))
+            add(*block(k, k, r0, o_s + n * k, js, n_x, n))
+            add(r0 + np.arange(n_x), n_x * (k + 1) + np.arange(n_x), one)
+        n_eq = n_x * (horizon + 1)
+        for k in range(horizon):
+            r0 = n_eq + n_c * k
+            add(*block(k, k, r0, n_x * (k + 1), cx, n_c, n_x))
+            add(r0 + np.arange(n_c), o_c + n_c * k + np.arange(n_c), minus)
+        n_rows = n_eq + n_c * horizon
+        add(n_rows + np.arange(n * horizon), o_s + np.arange(n * horizon), one)
+        self._a_tags, self._a_src = _pattern(rows, cols, srcs, (n_rows + n * horizon, n_w))
+        rows, cols, srcs = [], [], []
+        for k in range(horizon):
+            add(*block(k, k, n_x * (k + 1), n_x * (k + 1), hx, n_x, n_x))
+        add(o_s + np.arange(n * horizon), o_s + np.arange(n * horizon), rw)
+        add(o_c + np.arange(n_c * horizon), o_c + np.arange(n_c * horizon), sw)
+        self._p_tags, self._p_src = _pattern(rows, cols, srcs, (n_w, n_w), upper=True)
+        self.n_eq, self.n_rows = n_eq, n_rows + n * horizon
+        self._values = np.zeros(start[-1])
+        self._values[[one, minus, rw, sw]] = (1.0, -1.0, self._input_weight, self._slack_weight)
+        self._slices = [slice(start[i], start[i + 1]) for i in (2, 3, 4, 5)]
+        self._q = np.zeros(n_w)
+        self._lower, self._upper = np.zeros(self.n_rows), np.zeros(self.n_rows)
+
+    def _setup(self, settings: dict) -> None:
+        n_w = sum(self.sizes)
+        self._solver = osqp.OSQP()
+        p = self._p_tags.copy()
+        p.data = np.ones_like(p.data)
+        a = self._a_tags.copy()
+        a.data = np.ones_like(a.data)
+        self._solver.setup(
+            p, np.zeros(n_w), a, -np.ones(self.n_rows), np.ones(self.n_rows), **settings
+        )
+        self._core = getattr(self._solver, "_solver", None)
+        # The first solve's run time includes the set-up; spend it here, not in step 1.
+        self._solver.solve(raise_error=False)
+
+    # -------------------------------------------------------------- solving
+    def step(self, w: np.ndarray, x0: np.ndarray, ref: np.ndarray, s_ref: np.ndarray,
+             d: np.ndarray):  # fmt: skip
+        """One SQP step from ``w``: ``(w + dw, status_ok, capped, iterations)``.
+
+        ``ref`` (N, n_e) references of ``x_1..x_N``; ``s_ref`` (N, n) input references.
+        """
+        n_xs, n_s, _ = self.sizes
+        n_x, n_eq = self.n_x, self.n_eq
+        jx, js, dfc, hx, gx, c, cx = self._stages(
+            w[: n_xs - n_x], w[n_xs : n_xs + n_s], w[n_x:n_xs], ref.ravel(), d
+        )
+        values = self._values
+        for piece, part in zip(self._slices, (jx, js, hx, cx), strict=True):
+            values[piece] = part
+        s = w[n_xs : n_xs + n_s]
+        sigma = w[n_xs + n_s :]
+        q = self._q
+        q[n_x:n_xs] = gx
+        q[n_xs : n_xs + n_s] = self._input_weight * (s - s_ref.ravel())
+        q[n_xs + n_s :] = self._slack_weight * sigma
+        low, high = self._lower, self._upper
+        low[:n_x] = x0 - w[:n_x]
+        low[n_x:n_eq] = -dfc
+        high[:n_eq] = low[:n_eq]
+        n_c = len(self._limits)
+        soft = c - sigma
+        low[n_eq : n_eq + n_c] = -self._limits - soft
+        high[n_eq : n_eq + n_c] = self._limits - soft
+        low[n_eq + n_c :] = self._box[0] - s
+        high[n_eq + n_c :] = self._box[1] - s
+        p_x, a_x = values[self._p_src], values[self._a_src]
+        if self._core is not None:
+            self._core.update_data_mat(P_x=p_x, P_i=None, A_x=a_x, A_i=None)
+            self._core.update_data_vec(q=q, l=low, u=high)
+            self._core.solve()
+            info, dw = self._core.info, self._core.solution.x
+        else:  # pragma: no cover - other osqp versions
+            self._solver.update(Px=p_x, Ax=a_x, q=q, l=low, u=high)
+            result = self._solver.solve(raise_error=False)
+            info, dw = result.info, result.x
+        status = info.status_val
+        ok = (status in _OK or status in _CAPPED) and dw is not None and np.all(np.isfinite(dw))
+        if not ok:
+            return w, False, False, int(info.iter)
+        return w + dw, True, status in _CAPPED, int(info.iter)

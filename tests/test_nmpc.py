@@ -1,0 +1,108 @@
+"""Nonlinear MPC: RTI against ipopt, agreement with the linear MPC near hover, tracking."""
+
+import math
+
+import numpy as np
+import pytest
+from test_lmpc import fly_local
+
+from rotoropt._lmpc import LinearMpc
+from rotoropt._mpc_common import MpcConfig
+from rotoropt._nmpc import NonlinearMpc
+from rotoropt._references import circle
+
+# Tight QP tolerance and no caps: these tests compare optimisation results, not timing.
+_EXACT = {"tolerance": 1e-9, "max_iter": 100000, "time_limit": 0.0}
+
+
+@pytest.fixture(scope="module")
+def crazyflie(models):
+    return models("crazyflie")
+
+
+def _state(scale=1.0):
+    """A state off hover (at 1 m height) by ``scale`` times a fixed deviation."""
+    x = np.zeros(12)
+    x[0:3] = (0.02, -0.01, -0.005)
+    x[3:6] = (0.01, 0.005, -0.005)
+    x[6:9] = (0.003, -0.002, 0.04)
+    x[9:12] = (0.01, -0.01, 0.005)
+    x *= scale
+    x[2] -= 1.0
+    return x
+
+
+def test_rti_iterated_converges_to_ipopt(crazyflie):
+    """Gauss-Newton SQP steps at a fixed state reach ipopt's solution of the same NLP
+    (a state whose plan keeps the rotors inside their box)."""
+    config = MpcConfig(horizon=8, disturbance_time_constant=None, **_EXACT)
+    rows = np.zeros((9, 11))
+    rows[:, 2] = -1.0
+    x = _state()
+    rti = NonlinearMpc(crazyflie, config=config, compiled=False)
+    ipopt = NonlinearMpc(crazyflie, config=config, solver="ipopt")
+    ipopt.solve(x, rows)
+    rti.solve(x, rows, iterations=15)
+    states_rti, inputs_rti = rti.plan()
+    states_ip, inputs_ip = ipopt.plan()
+    # ipopt at tol 1e-10 and the QP at 1e-9: the Gauss-Newton fixed point equals the KKT
+    # point of the least-squares NLP; 1e-6 covers both solvers' tolerances.
+    np.testing.assert_allclose(inputs_rti, inputs_ip, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(states_rti, states_ip, rtol=0, atol=1e-6)
+
+
+def test_short_horizon_matches_linear_mpc_near_hover(crazyflie):
+    """Near hover the NMPC (nonlinear model, RK4) and the LMPC (linearisation, ZOH) plan
+    the same first input; they differ at second order in the deviation."""
+    config = MpcConfig(horizon=5, disturbance_time_constant=None, **_EXACT)
+    rows = np.zeros((6, 11))
+    x = _state(1e-2)
+    x[2] += 1.0
+    nmpc = NonlinearMpc(crazyflie, config=config, compiled=False)
+    lmpc = LinearMpc(crazyflie, config=config)
+    s_lin = lmpc.solve(x, rows).inputs[0]
+    nmpc.solve(x, rows, iterations=10)
+    s_nl = nmpc.plan()[1][0]
+    # Second-order terms: |x|^2 ~ 1e-7 against |s| ~ 1e-3; RK4 vs exact ZOH ~ dt^5.
+    assert np.max(np.abs(s_lin)) > 1e-4
+    np.testing.assert_allclose(s_nl, s_lin, rtol=0, atol=1e-3 * np.max(np.abs(s_lin)))
+
+
+def test_circle_tracking_crazyflie(crazyflie):
+    """Radius 1 m, 0.2 Hz circle with RTI: position RMSE under 1 cm (issue 6 acceptance)."""
+    reference = circle(1.0, 5.0, center=(0.0, 0.0, -1.0))
+    mpc = NonlinearMpc(crazyflie, reference=reference)
+    x0 = np.zeros(12)
+    x0[0], x0[2] = 1.0, -1.0
+    states = fly_local(mpc, x0, 8.0)
+    time = np.arange(len(states)) / mpc.rate
+    error = np.linalg.norm(states[:, 0:3] - reference.sample(time).position, axis=1)
+    assert math.sqrt(np.mean(error**2)) < 0.01
+    assert mpc.statistics().failures == 0
+
+
+@pytest.mark.parametrize("estimate", [True, False])
+def test_offset_free_in_wind(models, estimate):
+    """Hummingbird (drag) holding in a 5 m/s wind: with the disturbance estimate no
+    offset is left; without it the drag pushes it about 13 cm downwind."""
+    model = models("hummingbird")
+    config = MpcConfig(
+        horizon=10, time_limit=0.0, disturbance_time_constant=0.1 if estimate else None
+    )
+    mpc = NonlinearMpc(model, config=config, compiled=False)
+    x0 = np.zeros(12)
+    x0[2] = -2.0
+    row = np.zeros(11)
+    row[2] = -2.0
+    states = fly_local(mpc, x0, 6.0, reference_row=row, wind=(4.0, 3.0, 0.0))
+    error = np.linalg.norm(states[-25:, 0:3] - row[0:3], axis=1)
+    if estimate:
+        # One QP per step at tolerance 1e-3 leaves a sub-millimetre wobble, no offset.
+        assert np.max(error) < 2e-3
+    else:
+        assert np.min(error) > 0.05
+
+
+def test_rejects_unknown_solver(crazyflie):
+    with pytest.raises(ValueError, match="solver"):
+        NonlinearMpc(crazyflie, solver="sqp")
