@@ -11,6 +11,9 @@ Allocation
 Integration and simulation
     :class:`ButcherTableau` (:data:`RK4` and others), :func:`explicit_rk_step`,
     :func:`cvodes_step`, :func:`simulate`.
+Closed loop
+    :func:`fly`, :func:`fly_batch`, :class:`FlightResult`, :class:`Controller`,
+    :class:`PidGains`, :func:`default_gains`, :func:`load_gains`, :func:`save_gains`.
 Physics building blocks
     :mod:`rotoropt.physics`: frames, propeller, motor, aerodynamics, rigid body.
 
@@ -35,12 +38,24 @@ from ._disturbances import RotorFault as RotorFault
 from ._disturbances import SensorNoise as SensorNoise
 from ._disturbances import Turbulence as Turbulence
 from ._errors import AllocationError as AllocationError
+from ._errors import CompileError as CompileError
+from ._errors import GainsError as GainsError
 from ._errors import GimbalLockError as GimbalLockError
 from ._errors import NonEquilibriumWarning as NonEquilibriumWarning
 from ._errors import SimulationError as SimulationError
 from ._errors import TrajectoryError as TrajectoryError
 from ._errors import TrimError as TrimError
 from ._errors import VehicleError as VehicleError
+from ._flight_result import BatchResult as BatchResult
+from ._flight_result import FlightResult as FlightResult
+from ._fly import Controller as Controller
+from ._fly import fly as fly
+from ._fly_batch import fly_batch as fly_batch
+from ._gains import GainLayout as GainLayout
+from ._gains import PidGains as PidGains
+from ._gains import default_gains as default_gains
+from ._gains import load_gains as load_gains
+from ._gains import save_gains as save_gains
 from ._integrators import EULER as EULER
 from ._integrators import HEUN as HEUN
 from ._integrators import RK3 as RK3
@@ -52,6 +67,8 @@ from ._linearise import WRENCH_NAMES as WRENCH_NAMES
 from ._linearise import linearize as linearize
 from ._lmpc import LinearMpc as LinearMpc
 from ._lmpc import MpcStep as MpcStep
+from ._lmpc import LinearMpc as LinearMpc
+from ._lmpc import MpcStep as MpcStep
 from ._metrics import FlightMetrics as FlightMetrics
 from ._metrics import flight_metrics as flight_metrics
 from ._min_snap import min_snap as min_snap
@@ -61,6 +78,10 @@ from ._modes import Mode as Mode
 from ._modes import controllability as controllability
 from ._modes import modes as modes
 from ._modes import motor_time_constants as motor_time_constants
+from ._mpc_common import MpcConfig as MpcConfig
+from ._mpc_common import MpcStatistics as MpcStatistics
+from ._mpc_common import MpcWeights as MpcWeights
+from ._nmpc import NonlinearMpc as NonlinearMpc
 from ._mpc_common import MpcConfig as MpcConfig
 from ._mpc_common import MpcStatistics as MpcStatistics
 from ._mpc_common import MpcWeights as MpcWeights
