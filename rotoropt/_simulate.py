@@ -6,6 +6,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
 from ._errors import GimbalLockError, SimulationError
@@ -69,6 +70,18 @@ def _first_bad_step(states: np.ndarray) -> tuple[int, str] | None:
         return None
     k = int(np.argmax(bad))
     return k, ("non-finite" if not finite[k] else "gimbal lock")
+
+
+def _evaluation_failure(model: Model, error: RuntimeError) -> str:
+    """Explain a CasADi evaluation failure; with blade-element rotors it is the inflow solve."""
+    if model.symbol is ca.MX:
+        return (
+            "the blade-element inflow solve (Newton) failed during the run; momentum theory has "
+            "no reliable root in the vortex-ring state (steep descent, -2 v_h < V_c < 0, "
+            "v_h the hover induced velocity): keep the descent rate lower or use the quadratic "
+            "propeller model"
+        )
+    return f"the model could not be evaluated: {str(error).strip().splitlines()[-1]}"
 
 
 def simulate(
@@ -135,7 +148,10 @@ def simulate(
     step = explicit_rk_step(f, dt, tableau)
     run = step.mapaccum("run", steps)
     wind_col = np.asarray(wind, dtype=float).reshape(3, 1)
-    trajectory = np.asarray(run(x0, u[:-1].T, np.tile(wind_col, (1, steps))), dtype=float).T
+    try:
+        trajectory = np.asarray(run(x0, u[:-1].T, np.tile(wind_col, (1, steps))), dtype=float).T
+    except RuntimeError as error:
+        raise SimulationError(_evaluation_failure(model, error)) from error
     states = np.vstack([x0, trajectory])
     bad = _first_bad_step(states)
     if bad is not None:

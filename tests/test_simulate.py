@@ -1,6 +1,7 @@
 """Open-loop simulation: results, gimbal lock and non-finite stops, argument checks."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -8,6 +9,8 @@ import pytest
 import rotoropt
 from rotoropt import GimbalLockError, SimulationError
 from rotoropt._simulate import GIMBAL_MARGIN
+
+DATA = Path(__file__).parent / "data"
 
 DT = 1e-3  # s
 
@@ -111,3 +114,14 @@ def test_accepts_a_vehicle_and_clips_voltages(quad):
     )
     np.testing.assert_array_equal(result.inputs, model.v_max[0])
     assert result.state_names[12:] == ("Omega_1", "Omega_2", "Omega_3", "Omega_4")
+
+
+def test_failed_blade_element_solve_is_a_clear_simulation_error():
+    """Descending at 20 m/s with the test rotor at 600 rad/s (v_h ~ 5.3 m/s) puts the inflow
+    solve near the vortex-ring state where Newton has no reliable root: the run must stop with
+    a SimulationError that says so, not a bare CasADi RuntimeError."""
+    model = rotoropt.Model(rotoropt.load_vehicle(DATA / "bemt-quad.toml"))
+    x0 = np.zeros(12)
+    x0[5] = 20.0  # body w: descending at 20 m/s
+    with pytest.raises(rotoropt.SimulationError, match="vortex-ring"):
+        rotoropt.simulate(model, x0, [600.0] * 4, duration=0.01)
