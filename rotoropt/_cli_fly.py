@@ -1,0 +1,147 @@
+"""CLI command ``rotoropt fly``: a closed-loop flight with the cascaded PID."""
+
+from __future__ import annotations
+
+import json
+
+_TRAJECTORIES = ("hold", "step", "circle", "figure8", "helix", "waypoints")
+_METRIC_KEYS = ("rmse", "max_error", "settling_time", "overshoot", "energy", "saturated_fraction")
+
+
+def register(commands) -> None:
+    p = commands.add_parser(
+        "fly",
+        help="closed-loop flight with the cascaded PID (metrics, figure, CSV)",
+        description="Fly VEHICLE in closed loop from hover at the origin (or at the start "
+        "of the trajectory) and print the flight metrics.",
+    )
+    p.add_argument("vehicle", metavar="VEHICLE")
+    p.add_argument("--trajectory", choices=_TRAJECTORIES, default="hold", help="(hold)")
+    p.add_argument(
+        "--target",
+        nargs=3,
+        type=float,
+        metavar=("N", "E", "D"),
+        help="hold or step target, NED m (hold: 0 0 0; step: 1 0 0); z is down, so -1 is 1 m up",
+    )
+    p.add_argument(
+        "--radius",
+        type=float,
+        default=1.0,
+        metavar="M",
+        help="circle/helix radius, figure-eight size, waypoint square side (1 m)",
+    )
+    p.add_argument(
+        "--period",
+        type=float,
+        default=5.0,
+        metavar="S",
+        help="lap time of circle, figure8, helix (5 s)",
+    )
+    p.add_argument("--duration", type=float, default=10.0, metavar="S", help="seconds (10)")
+    p.add_argument(
+        "--wind",
+        nargs=3,
+        type=float,
+        metavar=("N", "E", "D"),
+        help="constant wind velocity, NED m/s",
+    )
+    p.add_argument(
+        "--gust",
+        type=float,
+        metavar="M_S",
+        help="(1 - cos) gust from the north of this peak speed (m/s), from t = 1 s for 2 s",
+    )
+    p.add_argument(
+        "--fail-rotor",
+        type=int,
+        metavar="I",
+        help="rotor I (1-based, as in `rotoropt show`) fails completely at --at",
+    )
+    p.add_argument(
+        "--at", type=float, default=1.0, metavar="S", help="time of the rotor failure (1 s)"
+    )
+    p.add_argument(
+        "--gains", metavar="FILE", help="PID gains TOML (missing keys from the vehicle's defaults)"
+    )
+    p.add_argument("--plot", metavar="FILE", help="save a figure of the flight (PNG, PDF, ...)")
+    p.add_argument("--csv", metavar="FILE", help="save every signal as CSV")
+    p.add_argument(
+        "--json",
+        action="store_true",
+        help="print the metrics as one JSON object: " + ", ".join(_METRIC_KEYS),
+    )
+    p.set_defaults(run=_fly)
+
+
+def _reference(args):
+    from . import references as refs
+
+    r, period = args.radius, args.period
+    if args.trajectory == "hold":
+        return refs.hold(args.target or (0.0, 0.0, 0.0))
+    if args.trajectory == "step":
+        return refs.step(args.target or (1.0, 0.0, 0.0))
+    if args.trajectory == "circle":
+        return refs.circle(r, period)
+    if args.trajectory == "figure8":
+        return refs.figure_eight(r, period)
+    if args.trajectory == "helix":
+        return refs.helix(r, period, 0.5)
+    square = [(0, 0, -1), (r, 0, -1), (r, r, -1), (0, r, -1), (0, 0, -1)]
+    return refs.waypoints(square, speed=1.0)
+
+
+def _disturbances(args, n_rotors: int):
+    from ._disturbances import Disturbances, Gust, RotorFault
+
+    faults = ()
+    if args.fail_rotor is not None:
+        if not 1 <= args.fail_rotor <= n_rotors:
+            raise ValueError(
+                f"--fail-rotor {args.fail_rotor}: the vehicle has rotors 1..{n_rotors} (1-based)"
+            )
+        faults = (RotorFault(args.fail_rotor - 1, at=args.at, effectiveness=0.0),)
+    gust = Gust((args.gust, 0.0, 0.0), start=1.0, duration=2.0) if args.gust else None
+    return Disturbances(wind=tuple(args.wind or (0.0, 0.0, 0.0)), gust=gust, faults=faults)
+
+
+def _fly(args) -> int:
+    from ._fly import fly, resolve_model
+    from ._gains import default_gains, load_gains
+
+    model = resolve_model(args.vehicle)
+    gains = default_gains(model)
+    if args.gains:
+        gains = load_gains(args.gains, base=gains)
+    result = fly(
+        model,
+        _reference(args),
+        gains=gains,
+        disturbances=_disturbances(args, model.n_rotors),
+        duration=args.duration,
+    )
+    metrics = result.metrics().to_dict()
+    if args.plot:
+        result.plot(args.plot)
+    if args.csv:
+        result.to_csv(args.csv)
+    if args.json:
+        print(json.dumps({key: metrics[key] for key in _METRIC_KEYS}))
+        return 0
+    print(f"{model.vehicle.name}: {args.trajectory} for {result.time[-1]:.2f} s (PID)")
+    for key in (*_METRIC_KEYS, "peak_current"):
+        value = metrics[key]
+        unit = {
+            "rmse": "m",
+            "max_error": "m",
+            "settling_time": "s",
+            "energy": "J",
+            "peak_current": "A",
+        }.get(key, "")
+        text = "n/a" if value is None else f"{value:.4g} {unit}".strip()
+        print(f"  {key:18s} {text}")
+    for label, path in (("figure", args.plot), ("csv", args.csv)):
+        if path:
+            print(f"  {label} written to {path}")
+    return 0

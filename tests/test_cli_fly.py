@@ -1,0 +1,126 @@
+"""The ``rotoropt fly`` command: JSON metrics, files, disturbances, gains, errors."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rotoropt import _codegen
+from rotoropt.cli import main
+
+DATA = Path(__file__).parent / "data"
+
+
+@pytest.fixture(autouse=True)
+def no_compiler(monkeypatch, tmp_path):
+    """Run on the SX virtual machine (no compile time in the suite; the fallback path)."""
+    monkeypatch.setattr(_codegen, "compiler", lambda: None)
+    monkeypatch.setenv("ROTOROPT_CACHE_DIR", str(tmp_path / "cache"))
+
+
+def _json(capsys, *argv):
+    assert main(["fly", *argv, "--json"]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_step_json_has_exactly_the_metrics(capsys):
+    metrics = _json(
+        capsys, "hummingbird", "--trajectory", "step", "--target", "1", "0", "-1", "--duration", "4"
+    )
+    assert list(metrics) == [
+        "rmse",
+        "max_error",
+        "settling_time",
+        "overshoot",
+        "energy",
+        "saturated_fraction",
+    ]
+    assert metrics["settling_time"] < 4 and metrics["overshoot"] < 0.1
+    assert metrics["energy"] > 0
+
+
+def test_circle_with_wind_gust_writes_plot_and_csv(capsys, tmp_path):
+    plot, csv = tmp_path / "f.png", tmp_path / "f.csv"
+    code = main(
+        [
+            "fly",
+            "crazyflie",
+            "--trajectory",
+            "circle",
+            "--radius",
+            "0.5",
+            "--period",
+            "4",
+            "--duration",
+            "2",
+            "--wind",
+            "1",
+            "0",
+            "0",
+            "--gust",
+            "2",
+            "--plot",
+            str(plot),
+            "--csv",
+            str(csv),
+        ]
+    )
+    out = capsys.readouterr().out
+    assert code == 0 and "rmse" in out and "figure written" in out
+    assert plot.stat().st_size > 0
+    data = np.genfromtxt(csv, delimiter=",", names=True)
+    assert data.shape == (2001,) and "ref_x" in data.dtype.names
+
+
+@pytest.mark.parametrize("trajectory", ["hold", "figure8", "helix", "waypoints"])
+def test_every_trajectory_flies(capsys, trajectory):
+    metrics = _json(capsys, "hummingbird", "--trajectory", trajectory, "--duration", "1")
+    assert np.isfinite(metrics["rmse"]) and metrics["settling_time"] is None
+
+
+def test_failed_rotor_is_one_based(capsys):
+    hex_file = str(DATA / "fly_hex_ppnnpn.toml")
+    metrics = _json(
+        capsys,
+        hex_file,
+        "--target",
+        "0",
+        "0",
+        "-1",
+        "--fail-rotor",
+        "1",
+        "--at",
+        "0.5",
+        "--duration",
+        "3",
+    )
+    assert metrics["max_error"] < 0.1  # PPNNPN without rotor 1 still holds position
+    assert main(["fly", hex_file, "--fail-rotor", "0"]) == 2
+    assert "1..6 (1-based)" in capsys.readouterr().err
+
+
+def test_gains_file(capsys, tmp_path):
+    gains = tmp_path / "g.toml"
+    gains.write_text("[limits]\ntilt_deg = 10\n")
+    slow = _json(
+        capsys,
+        "hummingbird",
+        "--trajectory",
+        "step",
+        "--target",
+        "3",
+        "0",
+        "0",
+        "--duration",
+        "3",
+        "--gains",
+        str(gains),
+    )
+    fast = _json(
+        capsys, "hummingbird", "--trajectory", "step", "--target", "3", "0", "0", "--duration", "3"
+    )
+    assert slow["rmse"] > fast["rmse"]  # a 10 deg tilt limit accelerates more slowly
+    gains.write_text("[limits]\ntilt = 10\n")
+    assert main(["fly", "hummingbird", "--gains", str(gains)]) == 2
+    assert "unknown key 'tilt'" in capsys.readouterr().err
