@@ -99,7 +99,7 @@ class MpcConfig:
     """Wall-time cap of one QP solve (s); 0 means none."""
     tolerance: float = 1e-3
     """Absolute and relative tolerance of the QP solver (OSQP)."""
-    rho: float = 0.03
+    rho: float = 0.01
     """OSQP's ADMM penalty, fixed (no adaptive updates, which would refactorise)."""
 
     def __post_init__(self) -> None:

@@ -64,6 +64,14 @@ class NonlinearMpc:
         Trajectory to preview over the horizon.
     solver : {"rti", "ipopt"}
         One SQP step per control step, or ipopt to convergence.
+    scaling : int
+        OSQP's Ruiz scaling iterations for the RTI QP; 0 (default) because a matrix
+        update would redo the scaling every step (about 0.2 ms).
+    compiled : bool, optional
+        Compile the stage Jacobians to C (cached on disk): ``None`` when a compiler is
+        present, ``True`` to require one, ``False`` for CasADi's SX virtual machine.
+    qp_rho : float
+        OSQP's ADMM penalty for the (unscaled) RTI QP, in place of ``config.rho``.
 
     Notes
     -----
@@ -80,6 +88,7 @@ class NonlinearMpc:
         solver: str = "rti",
         scaling: int = 0,
         compiled: bool | None = None,
+        qp_rho: float = 0.03,
     ) -> None:
         if solver not in ("rti", "ipopt"):
             raise ValueError(f"solver = {solver!r}: choose 'rti' or 'ipopt'")
@@ -97,7 +106,7 @@ class NonlinearMpc:
             if config.disturbance_time_constant is None
             else 1.0 - math.exp(-config.dt / config.disturbance_time_constant)
         )
-        self._scaling, self._compiled = scaling, compiled
+        self._scaling, self._compiled, self._qp_rho = scaling, compiled, qp_rho
         self._build()
         self.reset()
 
@@ -160,7 +169,7 @@ class NonlinearMpc:
         cfg, horizon = self.config, self.config.horizon
         q_sqrt = np.sqrt(cfg.weights.state_matrix())
         weights = np.array([q_sqrt] * (horizon - 1) + [np.linalg.cholesky(self.linear.terminal).T])
-        settings = cfg.osqp_settings(scaling=self._scaling)
+        settings = cfg.osqp_settings(scaling=self._scaling, rho=self._qp_rho)
         self._qp = ShootingQp(
             self.step,
             _state_error,

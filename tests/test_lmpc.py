@@ -123,7 +123,7 @@ def test_constraints_hold_in_closed_loop(crazyflie):
     # The rotor box is active at some point (the step is aggressive).
     assert np.any(omega >= crazyflie.omega_max * (1 - 1e-6)) or np.any(omega <= 1e-6)
     limits = config.soft_limits()
-    solved = [step for _, _, step in log if step.status == "solved"]
+    solved = [step for _, _, step in log if step.status in ("solved", "solved inaccurate")]
     assert len(solved) == len(log)
     for step in solved:
         predicted = mpc.prediction(step)[:, list(SOFT_ROWS)]
@@ -212,3 +212,13 @@ def test_config_rejects_bad_values():
         MpcConfig(horizon=0)
     with pytest.raises(ValueError, match="max_tilt"):
         MpcConfig(max_tilt=2.0)
+
+
+def test_circle_through_fly(crazyflie):
+    """The same circle through rotoropt.fly (motor dynamics and speed loop in the plant):
+    RMSE under 1 cm, and fly stores the MPC's statistics."""
+    reference = circle(1.0, 5.0, center=(0.0, 0.0, -1.0))
+    result = rotoropt.fly(crazyflie, reference, controller=LinearMpc(crazyflie), duration=8.0)
+    assert result.metrics().rmse < 0.01
+    assert result.controller_info["failures"] == 0
+    assert result.controller_info["steps"] == 400

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from test_lmpc import fly_local
 
+import rotoropt
 from rotoropt._lmpc import LinearMpc
 from rotoropt._mpc_common import MpcConfig
 from rotoropt._nmpc import NonlinearMpc
@@ -106,3 +107,11 @@ def test_offset_free_in_wind(models, estimate):
 def test_rejects_unknown_solver(crazyflie):
     with pytest.raises(ValueError, match="solver"):
         NonlinearMpc(crazyflie, solver="sqp")
+
+
+def test_circle_through_fly(crazyflie):
+    """The circle through rotoropt.fly with motor dynamics: RMSE under 1 cm."""
+    reference = circle(1.0, 5.0, center=(0.0, 0.0, -1.0))
+    result = rotoropt.fly(crazyflie, reference, controller=NonlinearMpc(crazyflie), duration=8.0)
+    assert result.metrics().rmse < 0.01
+    assert result.controller_info["failures"] == 0
