@@ -346,8 +346,8 @@ def loop_margins(
 
     Independent of :func:`sensitivity_function`: the plant is taken as a state-space
     subsystem, the inner loops are closed with ``control.feedback``, the hold delay is a
-    3rd-order Pade approximant, margins come from ``control.stability_margins`` and ``Ms``
-    from the frequency response on a dense grid of ``points`` frequencies.
+    3rd-order Pade approximant, margins come from ``control.stability_margins`` of the
+    loop's frequency response and ``Ms`` from the same dense grid of ``points`` frequencies.
     """
     gains = np.asarray(gains, dtype=float)
     result: dict[str, LoopMargins] = {}
@@ -362,8 +362,11 @@ def loop_margins(
                 plant = plant * control.tf([1], [channel.lag, 1])
             feedback, reference = _controller_tf(loop, gains)
             open_loop = (feedback * held * plant).minreal()
-            gm, pm, _, wc, *_ = control.stability_margins(open_loop, returnall=False)
             response = open_loop.frequency_response(omega)
+            # Margins from the frequency response data (dense grid): polynomial root finding
+            # on high-order loops of tiny vehicles is ill-conditioned.
+            frd = control.frd(np.squeeze(response.complex), omega)
+            gm, pm, _, wc, *_ = control.stability_margins(frd, returnall=False)
             ms = float(np.max(np.abs(1 / (1 + np.squeeze(response.complex)))))
             closed = control.feedback(open_loop, 1)
             poles = closed.poles()

@@ -37,6 +37,7 @@ __all__ = ["TuningResult", "decision_groups", "tune_pid", "tuning_problem"]
 _LOOPS_XY = ("pos_p", "vel_p", "vel_i", "vel_d")
 _LOOPS_RP = ("att_p", "rate_p", "rate_i", "rate_d")
 # Gains whose default is 0 get this scale and the range [0, 4 scale].
+_RHO = 50.0  # soft-max sharpness over the scenarios' excesses (dimensionless fractions)
 _ZERO_SCALE = {"vel_d": 0.05, "rate_d": 0.02}
 
 
@@ -101,6 +102,7 @@ def tuning_problem(
     smoothness_weight: float = 0.05,
     bound_factor: float = 5.0,
     ms_points: int = 60,
+    compile: bool = False,
 ) -> _Problem:
     """The NLP of :func:`tune_pid` (cost and constraints as Functions of the scaled gains)."""
     layout = gain_layout()
@@ -129,6 +131,7 @@ def tuning_problem(
         motors=motors,
         objective=objective,
         plants=plants,
+        compile=compile,
     )
     theta = ca.MX.sym("theta", len(groups))
     gains = ca.DM(base) + ca.DM(mapping) @ theta
@@ -137,7 +140,11 @@ def tuning_problem(
     system = linearize(model, trim(model), inputs="wrench")
     lag = _motor_lag(model, values) if motors else 0.0
     channels = hover_channels(system, initial, motor_lag=lag)
-    g_parts, g_upper, labels = [built.excess(gains)], [np.zeros(len(built.labels))], built.labels
+    # One soft-max over all scenarios and plants: one row, so its gradient costs one
+    # reverse sweep of the simulation (as the cost's does).
+    excess = ca.logsumexp(built.excess(gains) * _RHO) / _RHO
+    g_parts, g_upper = [excess], [np.zeros(1)]
+    labels = ("rotor-speed headroom / tilt soft-max excess (all scenarios)",)
     if ms_max is not None:
         if not ms_max > 1:
             raise ValueError(f"ms_max = {ms_max!r}: the sensitivity peak is at least 1; use > 1")
@@ -283,8 +290,9 @@ def tune_pid(
     max_iter, multi_start, seed
         ipopt iterations per start, number of starts, seed of the extra starts.
     compile : bool
-        Compile the NLP's Functions with the C compiler (CasADi JIT): about 20 s once, then
-        each iteration is about ten times faster than the virtual machine.
+        Compile the closed-loop period and its derivatives with the C compiler (CasADi JIT,
+        a few seconds); each gradient is then several times faster than on the SX virtual
+        machine.
     progress : callable, optional
         Receives a :class:`Progress` per iteration (the library never prints).
 
@@ -312,19 +320,13 @@ def tune_pid(
         effort_weight=effort_weight,
         smoothness_weight=smoothness_weight,
         bound_factor=bound_factor,
+        compile=compile,
     )
     theta0 = np.clip(
         np.linalg.lstsq(problem.mapping, initial.vector() - problem.base, rcond=None)[0],
         problem.lower,
         problem.upper,
     )
-    options = {}
-    if compile:
-        options = {
-            "jit": True,
-            "compiler": "shell",
-            "jit_options": {"flags": ["-O1"], "verbose": False},
-        }
     solution = minimise(
         problem.cost,
         theta0,
@@ -337,7 +339,6 @@ def tune_pid(
         max_iter=max_iter,
         multi_start=multi_start,
         seed=seed,
-        solver_options=options,
     )
     tuned = PidGains.from_vector(
         problem.gains(solution.x), outer_rate=initial.outer_rate, inner_rate=initial.inner_rate

@@ -119,7 +119,9 @@ def _initial_state(loop: ClosedLoop, hover: np.ndarray) -> tuple[np.ndarray, np.
     return x0, xc0
 
 
-def _period_cost(loop: ClosedLoop, objective: str, omega_max: np.ndarray, hover: np.ndarray):
+def _period_cost(
+    loop: ClosedLoop, objective: str, omega_max: np.ndarray, hover: np.ndarray, compile: bool
+):
     """One period plus the accumulated cost terms and soft-max sums of one scenario."""
     period = loop.period
     sym = loop.model.symbol
@@ -158,10 +160,20 @@ def _period_cost(loop: ClosedLoop, objective: str, omega_max: np.ndarray, hover:
         )
         ks = ks + ca.sum1(ca.exp(_RHO * excess))
     acc_next = ca.vertcat(tracking, effort, smooth, ks, t)
+    options = {}
+    if compile:
+        # Compile the period and (der_options) every derivative CasADi builds from it.
+        jit = {
+            "jit": True,
+            "compiler": "shell",
+            "jit_options": {"flags": ["-O1"], "verbose": False},
+        }
+        options = dict(jit, der_options=dict(jit))
     return ca.Function(
         "tuning_period",
         [x, xc, totals, acc, ref, gains, p, pc, wind, health, noise, scale],
         [x_next, xc_next, totals_next, acc_next],
+        options,
     )
 
 
@@ -176,6 +188,7 @@ def build_objective(
     objective: str = "itae",
     plants: np.ndarray | None = None,
     parallel: str = "serial",
+    compile: bool = False,
 ) -> TuningObjective:
     """Unroll the scenarios on the closed loop of ``model`` as Functions of the gains.
 
@@ -198,12 +211,16 @@ def build_objective(
         The controller always uses the nominal parameters.
     parallel : str
         CasADi ``map`` parallelisation over scenarios and plants (``"serial"``, ``"thread"``).
+    compile : bool
+        Compile the period Function and its derivatives with the C compiler (CasADi JIT,
+        a few seconds); otherwise the SX virtual machine evaluates them.
     """
     if objective not in ("itae", "ise"):
         raise ValueError(f"objective = {objective!r}: choose 'itae' or 'ise'")
     scenarios = default_scenarios() if scenarios is None else tuple(scenarios)
     if not scenarios:
         raise ValueError("scenarios is empty: give at least one Scenario")
+    # The per-step log is reduced inside the period wrapper; SX keeps it one flat graph.
     loop = ClosedLoop.for_gains(model, gains, dt=dt, motors=motors, log=True)
     periods = max(1, int(round(duration / loop.period_time)))
     nominal = model.parameters.values
@@ -226,7 +243,7 @@ def build_objective(
         wind = sc.gust.wind(time) if sc.gust is not None else np.zeros((time.size, 3))
         winds.append(wind.reshape(periods, 3 * steps).T)
         scales.append([sc.error_scale, sc.yaw_scale])
-    roll = _period_cost(loop, objective, omega_max, hover).mapaccum("unrolled", periods, 4)
+    roll = _period_cost(loop, objective, omega_max, hover, compile).mapaccum("unrolled", periods, 4)
 
     g = ca.MX.sym("gains", len(GAIN_NAMES))
     p = ca.MX.sym("p", nominal.size)

@@ -1,0 +1,22 @@
+"""``rotoropt tune``: JSON result, gains file readable by load_gains, exit status."""
+
+import json
+
+from rotoropt._gains import load_gains
+from rotoropt.cli import main
+
+
+def test_tune_writes_gains_and_json(tmp_path, capsys):
+    out = tmp_path / "gains.toml"
+    status = main(
+        ["tune", "hummingbird", "--duration", "0.3", "--max-iter", "2", "--no-compile"]
+        + ["--out", str(out), "--json"]
+    )
+    captured = capsys.readouterr()
+    result = json.loads(captured.out)
+    assert status == (0 if result["feasible"] else 1)
+    assert result["cost"] <= result["initial_cost"]
+    assert "iter" in captured.err  # the live progress line goes to stderr
+    gains = load_gains(out)
+    assert gains["rate_p_roll"] == result["gains"]["rate_p_roll"]
+    assert set(result["margins"]) >= {"roll rate", "north velocity", "yaw", "down"}
