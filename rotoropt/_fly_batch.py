@@ -175,13 +175,13 @@ def fly_batch(
             x_now,
             xc_now,
             tot_now,
-            np.hstack([a[:, cols] for a in inputs["ref"]]),
+            _stack(inputs["ref"], cols),
             g_all,
-            np.hstack([a[:, cols] for a in inputs["p"]]),
+            _stack(inputs["p"], cols),
             pc_all,
-            np.hstack([a[:, cols] for a in inputs["wind"]]),
-            np.hstack([a[:, cols] for a in inputs["health"]]),
-            np.hstack([a[:, cols] for a in inputs["noise"]]),
+            _stack(inputs["wind"], cols),
+            _stack(inputs["health"], cols),
+            _stack(inputs["noise"], cols),
         )
         xs, xcs, tots = (_split(out[k], count, n_per) for k in range(3))
         for b in range(count):
@@ -210,10 +210,16 @@ def fly_batch(
     )
 
 
+def _stack(arrays: list[np.ndarray], cols: slice) -> np.ndarray:
+    """Per-flight (rows, periods) inputs -> (rows, periods * count), period-major columns."""
+    block = np.stack([a[:, cols] for a in arrays], axis=2)
+    return block.reshape(block.shape[0], -1)
+
+
 def _split(matrix, count: int, periods: int) -> np.ndarray:
-    """(rows, count * periods) mapped output -> (rows, count, periods)."""
+    """(rows, periods * count) period-major output -> (rows, count, periods)."""
     a = np.asarray(matrix, dtype=float)
-    return a.reshape(a.shape[0], periods, count, order="F").transpose(0, 2, 1)
+    return a.reshape(a.shape[0], periods, count).transpose(0, 2, 1)
 
 
 def _sample(model, reference, disturbances, steps, dt, layout, sample_inputs):
@@ -227,15 +233,14 @@ def _sample(model, reference, disturbances, steps, dt, layout, sample_inputs):
 
 
 def _batched(loop, period: ca.Function, periods: int, count: int, threads: int) -> ca.Function:
+    """The period mapped over ``count`` flights (threads), then iterated ``periods`` times."""
     store = loop.__dict__.setdefault("_batched", {})
     key = (id(period), periods, count, threads)
     if key not in store:
-        acc = period.mapaccum(f"{period.name()}_x{periods}", periods, 3)
-        sym = [ca.MX.sym(acc.name_in(k), acc.sparsity_in(k)) for k in range(acc.n_in())]
-        names = [acc.name_in(k) for k in range(acc.n_in())]
-        sym[4] = ca.MX.sym("gains", period.sparsity_in(4))
-        sym[6] = ca.MX.sym("p_ctrl", period.sparsity_in(6))
-        one = ca.Function("flight", sym, acc(*sym), names, [acc.name_out(k) for k in range(3)])
-        mode = "thread" if threads > 1 else "serial"
-        store[key] = (period, one.map(count, mode, threads) if count > 1 else one)
+        mapped = (
+            period.map(count, "thread", threads)
+            if count > 1 and threads > 1
+            else (period.map(count) if count > 1 else period)
+        )
+        store[key] = (period, mapped.mapaccum(f"{period.name()}_b{count}_x{periods}", periods, 3))
     return store[key][1]
