@@ -64,6 +64,12 @@ def register(commands) -> None:
     p.add_argument(
         "--gains", metavar="FILE", help="PID gains TOML (missing keys from the vehicle's defaults)"
     )
+    p.add_argument(
+        "--controller",
+        choices=("pid", "lmpc", "nmpc"),
+        default="pid",
+        help="cascaded PID, linear MPC or nonlinear MPC (real-time iteration) (pid)",
+    )
     p.add_argument("--plot", metavar="FILE", help="save a figure of the flight (PNG, PDF, ...)")
     p.add_argument("--csv", metavar="FILE", help="save every signal as CSV")
     p.add_argument(
@@ -114,9 +120,18 @@ def _fly(args) -> int:
     gains = default_gains(model)
     if args.gains:
         gains = load_gains(args.gains, base=gains)
+    reference = _reference(args)
+    controller = "pid"
+    if args.controller != "pid":
+        from ._lmpc import LinearMpc
+        from ._nmpc import NonlinearMpc
+
+        kind = LinearMpc if args.controller == "lmpc" else NonlinearMpc
+        controller = kind(model, reference=reference)
     result = fly(
         model,
-        _reference(args),
+        reference,
+        controller=controller,
         gains=gains,
         disturbances=_disturbances(args, model.n_rotors),
         duration=args.duration,
@@ -129,7 +144,8 @@ def _fly(args) -> int:
     if args.json:
         print(json.dumps({key: metrics[key] for key in _METRIC_KEYS}))
         return 0
-    print(f"{model.vehicle.name}: {args.trajectory} for {result.time[-1]:.2f} s (PID)")
+    label = args.controller.upper()
+    print(f"{model.vehicle.name}: {args.trajectory} for {result.time[-1]:.2f} s ({label})")
     for key in (*_METRIC_KEYS, "peak_current"):
         value = metrics[key]
         unit = {
