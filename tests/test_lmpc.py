@@ -1,5 +1,6 @@
 """Linear MPC: LQR equivalence, constraints in closed loop, offset-free tracking."""
 
+import json
 import math
 
 import casadi as ca
@@ -222,3 +223,15 @@ def test_circle_through_fly(crazyflie):
     assert result.metrics().rmse < 0.01
     assert result.controller_info["failures"] == 0
     assert result.controller_info["steps"] == 400
+
+
+@pytest.mark.parametrize("controller", ["lmpc", "nmpc"])
+def test_cli_fly_controller(controller, capsys):
+    """`rotoropt fly crazyflie --controller lmpc|nmpc --json`: the circle within 1 cm."""
+    from rotoropt.cli import main
+
+    args = ["fly", "crazyflie", "--trajectory", "circle", "--radius", "1", "--period", "5"]
+    status = main([*args, "--duration", "4", "--controller", controller, "--json"])
+    assert status == 0
+    metrics = json.loads(capsys.readouterr().out)
+    assert metrics["rmse"] < 0.01
