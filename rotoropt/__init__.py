@@ -67,8 +67,6 @@ from ._linearise import WRENCH_NAMES as WRENCH_NAMES
 from ._linearise import linearize as linearize
 from ._lmpc import LinearMpc as LinearMpc
 from ._lmpc import MpcStep as MpcStep
-from ._lmpc import LinearMpc as LinearMpc
-from ._lmpc import MpcStep as MpcStep
 from ._metrics import FlightMetrics as FlightMetrics
 from ._metrics import flight_metrics as flight_metrics
 from ._min_snap import min_snap as min_snap
@@ -78,10 +76,6 @@ from ._modes import Mode as Mode
 from ._modes import controllability as controllability
 from ._modes import modes as modes
 from ._modes import motor_time_constants as motor_time_constants
-from ._mpc_common import MpcConfig as MpcConfig
-from ._mpc_common import MpcStatistics as MpcStatistics
-from ._mpc_common import MpcWeights as MpcWeights
-from ._nmpc import NonlinearMpc as NonlinearMpc
 from ._mpc_common import MpcConfig as MpcConfig
 from ._mpc_common import MpcStatistics as MpcStatistics
 from ._mpc_common import MpcWeights as MpcWeights
