@@ -76,10 +76,10 @@ def _batch(loop, function, periods: int, count: int, model, gains):
     x = initial_state(model, None, row, loop.motors)
     xc = initial_controller_state(loop, x, row, hover_rotor_speeds(model))
     rng = np.random.default_rng(0)
-    p = np.tile(model.parameters.values[:, None], (1, count * periods))
-    p[0] *= np.tile(1 + 0.1 * rng.uniform(-1, 1, count), periods)  # mass, period-major
-    ref = np.zeros((11, count * periods))
-    ref[0] = 1.0
+    p = np.tile(model.parameters.values[:, None], (1, count))
+    p[0] *= 1 + 0.1 * rng.uniform(-1, 1, count)  # mass dispersion, constant in time
+    ref = np.zeros((11, count))
+    ref[0] = 1.0  # a 1 m step (constant inputs are passed once per flight, as fly_batch does)
     args = (
         np.tile(x[:, None], (1, count)),
         np.tile(xc[:, None], (1, count)),
@@ -88,9 +88,9 @@ def _batch(loop, function, periods: int, count: int, model, gains):
         np.tile(gains.vector()[:, None], (1, count)),
         p,
         np.tile(model.parameters.values[:, None], (1, count)),
-        np.zeros((3 * loop.steps, count * periods)),
-        np.ones((model.n_rotors, count * periods)),
-        np.zeros((12 * loop.inner_per_outer, count * periods)),
+        np.zeros((3 * loop.steps, count)),
+        np.ones((model.n_rotors, count)),
+        np.zeros((12 * loop.inner_per_outer, count)),
     )
     return lambda: batch(*args)
 

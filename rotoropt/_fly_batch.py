@@ -211,7 +211,13 @@ def fly_batch(
 
 
 def _stack(arrays: list[np.ndarray], cols: slice) -> np.ndarray:
-    """Per-flight (rows, periods) inputs -> (rows, periods * count), period-major columns."""
+    """Per-flight (rows, periods) inputs -> (rows, periods * count), period-major columns.
+
+    Inputs constant over the chunk are passed once per flight, (rows, count), and
+    ``mapaccum`` repeats them: far less data to copy into CasADi for long batches.
+    """
+    if all(np.all(a[:, cols] == a[:, cols.start : cols.start + 1]) for a in arrays):
+        return np.stack([a[:, cols.start] for a in arrays], axis=1)
     block = np.stack([a[:, cols] for a in arrays], axis=2)
     return block.reshape(block.shape[0], -1)
 
