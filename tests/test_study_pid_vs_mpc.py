@@ -1,0 +1,60 @@
+"""The PID-versus-MPC study runs (short setting) and its outputs say what they should."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from rotoropt.cli import build_parser
+from rotoropt.comparison import main
+from rotoropt.comparison.scenarios import SCENARIO_NAMES, scenarios
+
+SCRIPT = Path(__file__).parents[1] / "studies" / "pid_vs_mpc.py"
+
+
+def test_scenarios_cover_the_issue():
+    names = set(SCENARIO_NAMES)
+    wanted = {"step", "circle", "fast_circle", "figure_eight", "gust", "mass_error"}
+    assert wanted | {"rotor_failure"} <= names
+    circle = next(s for s in scenarios(full=True) if s.name == "circle")
+    # The acceptance circle: no aerodynamic effect at all.
+    assert circle.vehicle.aero.rotor_drag == 0.0 and circle.vehicle.aero.drag == (0, 0, 0)
+    assert circle.vehicle.name == "crazyflie"
+    short = [s.name for s in scenarios(full=False)]
+    assert "circle" in short and len(short) < len(names)
+
+
+def test_short_setting(tmp_path, capsys):
+    # An empty gains folder: the short setting must not tune and must say so.
+    gains = tmp_path / "no-gains"
+    gains.mkdir()
+    out = tmp_path / "out"
+    assert main(["--out", str(out), "--gains-dir", str(gains), "--only", "circle"]) == 0
+    err = capsys.readouterr().err
+    assert "[pid_vs_mpc" in err and "circle" in err  # progress lines
+    result = json.loads((out / "comparison.json").read_text())
+    runs = {r["controller"]: r for r in result["runs"] if r["scenario"] == "circle"}
+    assert runs["pid_tuned"]["status"] == "not run"
+    for key in ("pid", "lmpc", "nmpc"):
+        run = runs[key]
+        assert run["status"] == "ok"
+        assert 0 <= run["rmse"] <= run["max_error"]
+        assert run["step_time_median"] <= run["step_time_p99"]
+        assert run["failures"] == 0
+    # Both MPCs track the calm Crazyflie circle to well under 1 cm (measured ~0.2 mm;
+    # 3 mm leaves room for timing-independent numerical differences between machines).
+    assert runs["lmpc"]["rmse"] < 3e-3 and runs["nmpc"]["rmse"] < 3e-3
+    page = (out / "comparison.md").read_text()
+    assert "figures/comparison_circle.png" in page and "not run" in page
+    assert (out / "figures" / "comparison_circle.png").stat().st_size > 1000
+    assert (out / "figures" / "comparison_summary.png").stat().st_size > 1000
+
+
+def test_script_and_cli_entry():
+    # The script runs as the README's main job does (its own process, no sys.path set-up).
+    done = subprocess.run(
+        [sys.executable, str(SCRIPT), "--help"], capture_output=True, text=True, check=True
+    )
+    assert "--full" in done.stdout and "--quiet" in done.stdout
+    args = build_parser().parse_args(["compare", "--full", "--out", "x", "--quiet"])
+    assert args.full and args.out == "x" and args.quiet and callable(args.run)
