@@ -41,8 +41,10 @@ __all__ = [
     "Loop",
     "LoopMargins",
     "frequency_grid",
+    "grid_margins",
     "hover_channels",
     "loop_margins",
+    "loop_responses",
     "sensitivity_function",
 ]
 
@@ -335,6 +337,76 @@ def _controller_tf(loop: Loop, gains: np.ndarray):
     return (feedback * delay).minreal(), (reference * delay).minreal()
 
 
+def grid_margins(omega: np.ndarray, response: np.ndarray) -> tuple[float, float, float]:
+    """Gain margin, phase margin (deg) and gain crossover (rad/s) of sampled ``L(j omega)``.
+
+    Crossings are located by linear interpolation between grid points (in log frequency,
+    log magnitude and unwrapped phase). The gain margin is the smallest ``1/|L|`` where the
+    phase crosses ``-180 deg (mod 360)``; the phase margin is the smallest
+    ``180 + angle L`` (wrapped to ``(-180, 180]``) where ``|L|`` crosses 1; ``inf`` (and
+    ``nan`` crossover) when there is no such crossing.
+    """
+    omega = np.asarray(omega, float)
+    response = np.asarray(response, complex)
+    log_w = np.log(omega)
+    log_mag = np.log(np.abs(response))
+    phase = np.unwrap(np.angle(response))
+
+    def crossings(values: np.ndarray) -> list[tuple[int, float]]:
+        """``(k, fraction)`` where ``values`` changes sign between ``k`` and ``k + 1``."""
+        sign = np.signbit(values)
+        out = []
+        for k in np.flatnonzero(sign[:-1] != sign[1:]):
+            out.append((int(k), float(values[k] / (values[k] - values[k + 1]))))
+        return out
+
+    def at(values: np.ndarray, k: int, f: float) -> float:
+        return float(values[k] + f * (values[k + 1] - values[k]))
+
+    gm = math.inf
+    shifted = np.mod(phase + math.pi, 2 * math.pi)  # 0 at -180 deg (mod 360)
+    wrapped = np.where(shifted > math.pi, shifted - 2 * math.pi, shifted)
+    for k, f in crossings(wrapped):
+        if abs(wrapped[k] - wrapped[k + 1]) < math.pi:  # a crossing, not a wrap jump
+            gm = min(gm, math.exp(-at(log_mag, k, f)))
+    pm, wc = math.inf, math.nan
+    for k, f in crossings(log_mag):
+        margin = math.degrees(at(phase, k, f)) + 180.0
+        margin = (margin + 180.0) % 360.0 - 180.0
+        if margin < pm:
+            pm, wc = margin, math.exp(at(log_w, k, f))
+    return gm, pm, wc
+
+
+def _open_loops(channels: tuple[Channel, ...], system: control.StateSpace, gains):
+    """``(loop, channel, L(s))`` of every loop with python-control, inner loops closed."""
+    gains = np.asarray(gains, dtype=float)
+    for channel in channels:
+        j = system.input_labels.index(channel.actuator)
+        held = control.tf([1], [1])
+        for loop in channel.loops:
+            i = system.output_labels.index(loop.output)
+            plant = _siso(system, j, i)
+            if channel.lag > 0:
+                plant = plant * control.tf([1], [channel.lag, 1])
+            feedback, reference = _controller_tf(loop, gains)
+            open_loop = (feedback * held * plant).minreal()
+            yield loop, channel, open_loop
+            held = (reference * held * control.feedback(1, open_loop)).minreal()
+
+
+def loop_responses(
+    channels: tuple[Channel, ...], system: control.StateSpace, gains, omega
+) -> dict[str, np.ndarray]:
+    """``L_k(j omega)`` (complex, one per frequency in rad/s) of every loop, by loop name,
+    from python-control (as :func:`loop_margins`), for Bode plots."""
+    omega = np.asarray(omega, dtype=float)
+    return {
+        loop.name: np.squeeze(open_loop.frequency_response(omega).complex)
+        for loop, _, open_loop in _open_loops(channels, system, gains)
+    }
+
+
 def loop_margins(
     channels: tuple[Channel, ...],
     system: control.StateSpace,
@@ -346,33 +418,22 @@ def loop_margins(
 
     Independent of :func:`sensitivity_function`: the plant is taken as a state-space
     subsystem, the inner loops are closed with ``control.feedback``, the hold delay is a
-    3rd-order Pade approximant, margins come from ``control.stability_margins`` of the
-    loop's frequency response and ``Ms`` from the same dense grid of ``points`` frequencies.
+    3rd-order Pade approximant; margins (:func:`grid_margins`) and ``Ms`` come from the
+    loop's python-control frequency response on a dense grid of ``points`` frequencies.
     """
-    gains = np.asarray(gains, dtype=float)
     result: dict[str, LoopMargins] = {}
-    for channel in channels:
-        j = system.input_labels.index(channel.actuator)
-        held = control.tf([1], [1])
+    for loop, channel, open_loop in _open_loops(channels, system, gains):
         omega = np.logspace(-3, math.log10(math.pi / channel.loops[0].sample_time), points)
-        for loop in channel.loops:
-            i = system.output_labels.index(loop.output)
-            plant = _siso(system, j, i)
-            if channel.lag > 0:
-                plant = plant * control.tf([1], [channel.lag, 1])
-            feedback, reference = _controller_tf(loop, gains)
-            open_loop = (feedback * held * plant).minreal()
-            response = open_loop.frequency_response(omega)
-            # Margins from the frequency response data (dense grid): polynomial root finding
-            # on high-order loops of tiny vehicles is ill-conditioned.
-            frd = control.frd(np.squeeze(response.complex), omega)
-            gm, pm, _, wc, *_ = control.stability_margins(frd, returnall=False)
-            ms = float(np.max(np.abs(1 / (1 + np.squeeze(response.complex)))))
-            closed = control.feedback(open_loop, 1)
-            poles = closed.poles()
-            # Pole/zero pairs cancelled in floating point leave residues near 0 (~1e-12 of
-            # the largest pole); count a pole unstable only clearly right of that.
-            stable = bool(np.all(np.real(poles) < 1e-8 * max(1.0, np.max(np.abs(poles)))))
-            result[loop.name] = LoopMargins(loop.name, float(gm), float(pm), float(wc), ms, stable)
-            held = (reference * held * control.feedback(1, open_loop)).minreal()
+        response = np.squeeze(open_loop.frequency_response(omega).complex)
+        # Margins read off python-control's frequency response on the dense grid
+        # (polynomial root finding on high-order loops of tiny vehicles is ill-conditioned,
+        # and control.stability_margins on FRD data interpolates with splines at ~0.3 s
+        # per loop; the tests compare the two).
+        gm, pm, wc = grid_margins(omega, response)
+        ms = float(np.max(np.abs(1 / (1 + response))))
+        poles = control.feedback(open_loop, 1).poles()
+        # Pole/zero pairs cancelled in floating point leave residues near 0 (~1e-12 of
+        # the largest pole); count a pole unstable only clearly right of that.
+        stable = bool(np.all(np.real(poles) < 1e-8 * max(1.0, np.max(np.abs(poles)))))
+        result[loop.name] = LoopMargins(loop.name, float(gm), float(pm), float(wc), ms, stable)
     return result

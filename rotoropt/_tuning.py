@@ -28,6 +28,7 @@ from ._linearise import linearize
 from ._model import Model
 from ._robustness import LoopMargins, hover_channels, loop_margins, sensitivity_function
 from ._trim import trim
+from ._tuning_function import SimulationFunction
 from ._tuning_nlp import Progress, minimise
 from ._tuning_objective import Scenario, build_objective, dispersions
 from ._vehicle import Vehicle
@@ -37,7 +38,6 @@ __all__ = ["TuningResult", "decision_groups", "tune_pid", "tuning_problem"]
 _LOOPS_XY = ("pos_p", "vel_p", "vel_i", "vel_d")
 _LOOPS_RP = ("att_p", "rate_p", "rate_i", "rate_d")
 # Gains whose default is 0 get this scale and the range [0, 4 scale].
-_RHO = 50.0  # soft-max sharpness over the scenarios' excesses (dimensionless fractions)
 _ZERO_SCALE = {"vel_d": 0.05, "rate_d": 0.02}
 
 
@@ -73,16 +73,22 @@ class _Problem:
     lower: np.ndarray
     upper: np.ndarray
     cost: ca.Function  # theta -> J
-    terms: ca.Function  # gains -> 3 terms
+    simulation: SimulationFunction  # theta -> (J, headroom), numeric, cached
     constraint: ca.Function  # theta -> g
     upper_g: np.ndarray
     labels: tuple[str, ...]
     channels: tuple
     system: object
     weights: tuple[float, float]
+    constraint_ms: ca.Function | None = None  # theta -> |S| on the grids (no simulation)
 
     def gains(self, theta) -> np.ndarray:
         return self.base + self.mapping @ np.asarray(theta, float)
+
+    def theta_of(self, gains: PidGains) -> np.ndarray:
+        """The decision vector closest to ``gains`` (least squares), clipped to the bounds."""
+        theta = np.linalg.lstsq(self.mapping, gains.vector() - self.base, rcond=None)[0]
+        return np.clip(theta, self.lower, self.upper)
 
 
 def tuning_problem(
@@ -101,7 +107,7 @@ def tuning_problem(
     effort_weight: float = 1.0,
     smoothness_weight: float = 0.05,
     bound_factor: float = 5.0,
-    ms_points: int = 60,
+    ms_points: int = 200,
     compile: bool = False,
 ) -> _Problem:
     """The NLP of :func:`tune_pid` (cost and constraints as Functions of the scaled gains)."""
@@ -133,18 +139,19 @@ def tuning_problem(
         plants=plants,
         compile=compile,
     )
+    simulation = SimulationFunction(built, base, mapping, (1.0, effort_weight, smoothness_weight))
     theta = ca.MX.sym("theta", len(groups))
     gains = ca.DM(base) + ca.DM(mapping) @ theta
-    t = built.terms(gains)
-    cost = ca.Function("cost", [theta], [t[0] + effort_weight * t[1] + smoothness_weight * t[2]])
+    simulated = simulation(theta)
+    cost = ca.Function("cost", [theta], [simulated[0]])
     system = linearize(model, trim(model), inputs="wrench")
     lag = _motor_lag(model, values) if motors else 0.0
     channels = hover_channels(system, initial, motor_lag=lag)
-    # One soft-max over all scenarios and plants: one row, so its gradient costs one
-    # reverse sweep of the simulation (as the cost's does).
-    excess = ca.logsumexp(built.excess(gains) * _RHO) / _RHO
-    g_parts, g_upper = [excess], [np.zeros(1)]
+    # One soft-max over all scenarios and plants: one row, computed in the same reverse
+    # sweep as the cost's gradient.
+    g_parts, g_upper = [simulated[1]], [np.zeros(1)]
     labels = ("rotor-speed headroom / tilt soft-max excess (all scenarios)",)
+    ms_function = None
     if ms_max is not None:
         if not ms_max > 1:
             raise ValueError(f"ms_max = {ms_max!r}: the sensitivity peak is at least 1; use > 1")
@@ -152,6 +159,7 @@ def tuning_problem(
             channels, system, len(GAIN_NAMES), points=ms_points
         )
         g_parts.append(sensitivity(gains))
+        ms_function = ca.Function("ms", [theta], [sensitivity(gains)])
         g_upper.append(np.full(len(s_labels), float(ms_max)))
         labels = labels + s_labels
     return _Problem(
@@ -161,13 +169,14 @@ def tuning_problem(
         lower,
         upper,
         cost,
-        built.terms,
+        simulation,
         ca.Function("constraint", [theta], [ca.vertcat(*g_parts)]),
         np.concatenate(g_upper),
         tuple(labels),
         channels,
         system,
         (effort_weight, smoothness_weight),
+        ms_function,
     )
 
 
@@ -253,6 +262,7 @@ def tune_pid(
     effort_weight: float = 1.0,
     smoothness_weight: float = 0.05,
     bound_factor: float = 5.0,
+    ms_points: int = 200,
     max_iter: int = 40,
     multi_start: int = 1,
     seed: int = 0,
@@ -304,7 +314,7 @@ def tune_pid(
     """
     began = time.perf_counter()
     model = vehicle if isinstance(vehicle, Model) else Model(vehicle)
-    initial = default_gains(model) if initial is None else initial
+    initial = default_gains(model, dt=dt) if initial is None else initial
     problem = tuning_problem(
         model,
         initial,
@@ -320,13 +330,10 @@ def tune_pid(
         effort_weight=effort_weight,
         smoothness_weight=smoothness_weight,
         bound_factor=bound_factor,
+        ms_points=ms_points,
         compile=compile,
     )
-    theta0 = np.clip(
-        np.linalg.lstsq(problem.mapping, initial.vector() - problem.base, rcond=None)[0],
-        problem.lower,
-        problem.upper,
-    )
+    theta0 = problem.theta_of(initial)
     solution = minimise(
         problem.cost,
         theta0,

@@ -88,3 +88,78 @@ def test_objective_gradient_matches_central_differences():
         # The closed loop's clamps and limits are inactive at these small steps, so the cost
         # is smooth; central differences are then good to ~1e-6 relative.
         assert analytic[i] == pytest.approx(numeric, rel=1e-4, abs=1e-10)
+
+
+@pytest.fixture(scope="module")
+def small_problem():
+    """Hummingbird, two 0.3 s scenarios on the SX virtual machine (no compiler needed)."""
+    from rotoropt._tuning import tuning_problem
+
+    model = Model(load_vehicle("hummingbird"))
+    gains = default_gains(model, dt=2e-3)
+    scenarios = (Scenario("step north", target=(1.0, 0.0, 0.0)), Scenario("yaw", yaw=0.5))
+    problem = tuning_problem(
+        model, gains, scenarios=scenarios, duration=0.3, ms_points=40, compile=False
+    )
+    return model, gains, scenarios, problem
+
+
+def test_simulation_function_gradient_matches_symbolic_route(small_problem):
+    """The cached numeric Callback (what ipopt calls) against the symbolic unrolled loop."""
+    model, gains, scenarios, problem = small_problem
+    built = build_objective(model, gains, scenarios=scenarios, duration=0.3)
+    theta = problem.theta_of(gains) * 1.1  # away from the defaults: every gain matters
+    g = ca.MX.sym("g", gains.vector().size)
+    t = built.terms(g)
+    total = t[0] + problem.weights[0] * t[1] + problem.weights[1] * t[2]
+    symbolic = ca.Function("f", [g], [total, ca.gradient(total, g)])
+    value, gradient = (np.asarray(v).ravel() for v in symbolic(problem.gains(theta)))
+    j, _, _ = problem.simulation.values(theta)
+    d_cost, _ = problem.simulation.derivatives(theta)
+    # Same expressions evaluated through two Function graphs: equal to rounding.
+    assert j == pytest.approx(value[0], rel=1e-10)
+    np.testing.assert_allclose(d_cost, gradient @ problem.mapping, rtol=1e-8, atol=1e-12)
+    # ipopt's view: the Jacobian of the Callback through CasADi's AD machinery.
+    x = ca.MX.sym("x", theta.size)
+    jac = ca.Function("cost_jacobian", [x], [ca.jacobian(problem.cost(x), x)])
+    np.testing.assert_allclose(np.asarray(jac(theta)).ravel(), d_cost, rtol=1e-12)
+
+
+def test_derivative_free_baseline_keeps_best_feasible(small_problem):
+    from rotoropt._tuning_baseline import tune_derivative_free
+
+    _, gains, _, problem = small_problem
+    result = tune_derivative_free(problem, gains, method="nelder-mead", max_evaluations=12)
+    assert result.evaluations == 12
+    assert result.cost <= result.initial_cost
+    theta = problem.theta_of(result.gains)
+    j, headroom, _ = problem.simulation.values(theta)
+    assert j == pytest.approx(result.cost, rel=1e-9)
+    if result.feasible:
+        assert headroom <= 0
+    else:  # no feasible point seen (the defaults saturate here): the initial gains back
+        assert result.gains == gains and result.cost == result.initial_cost
+    de = tune_derivative_free(problem, gains, method="differential-evolution", max_evaluations=20)
+    assert de.evaluations <= 20 and de.cost <= de.initial_cost
+
+
+def test_robust_and_multi_start_on_a_small_case():
+    from rotoropt import tune_pid
+    from rotoropt._tuning_objective import dispersions
+
+    model = Model(load_vehicle("hummingbird"))
+    plants = dispersions(model)
+    layout = model.parameters
+    # Nominal, mass and inertia x1.2 and x0.8, kT x0.9 (the issue's dispersions).
+    mass = plants[layout.index("mass")] / layout.values[layout.index("mass")]
+    assert mass == pytest.approx([1.0, 1.2, 0.8, 1.0])
+    scenarios = (Scenario("step up", target=(0.0, 0.0, -1.0)),)
+    common = dict(scenarios=scenarios, duration=0.3, max_iter=3, compile=False, ms_points=40)
+    robust = tune_pid(model, robust=True, **common)
+    nominal = tune_pid(model, **common)
+    # Four plants flown: the robust cost at the defaults differs from the nominal one.
+    assert robust.initial_cost != pytest.approx(nominal.initial_cost, rel=1e-6)
+    assert robust.feasible and robust.cost <= robust.initial_cost
+    multi = tune_pid(model, multi_start=2, seed=1, **common)
+    assert {h.start for h in multi.history} == {0, 1}
+    assert multi.cost <= nominal.cost + 1e-12  # the first start is the single-start run
