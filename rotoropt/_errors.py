@@ -46,3 +46,7 @@ class GainsError(ValueError):
 
 class CompileError(RuntimeError):
     """The C compiler failed on generated code; the message holds its output."""
+
+
+class ExportError(ValueError):
+    """A C export request is invalid (kind, output directory, time step, vehicle)."""

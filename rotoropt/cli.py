@@ -7,10 +7,10 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from . import _cli_analysis, _cli_compare, _cli_fly, _cli_tune, _cli_vehicle
+from . import _cli_analysis, _cli_compare, _cli_export, _cli_fly, _cli_tune, _cli_vehicle
 from ._errors import AllocationError, SimulationError, TrimError, VehicleError
 
-_COMMAND_MODULES = (_cli_vehicle, _cli_analysis, _cli_fly, _cli_tune, _cli_compare)
+_COMMAND_MODULES = (_cli_vehicle, _cli_analysis, _cli_fly, _cli_tune, _cli_export, _cli_compare)
 
 
 def build_parser() -> argparse.ArgumentParser:
