@@ -29,10 +29,20 @@ def test_short_setting(tmp_path, capsys):
     gains = tmp_path / "no-gains"
     gains.mkdir()
     out = tmp_path / "out"
-    assert main(["--out", str(out), "--gains-dir", str(gains), "--only", "circle"]) == 0
+    assert main(["--out", str(out), "--gains-dir", str(gains)]) == 0
     err = capsys.readouterr().err
-    assert "[pid_vs_mpc" in err and "circle" in err  # progress lines
+    short = [s.name for s in scenarios(full=False)]
+    for name in short:
+        assert name in err  # one progress line per scenario x controller
     result = json.loads((out / "comparison.json").read_text())
+    assert [s["name"] for s in result["scenarios"]] == short and not result["full"]
+    everything = {(r["scenario"], r["controller"]): r for r in result["runs"]}
+    assert len(everything) == 4 * len(short)
+    # The PID flies every short scenario, the rotor failure included (its allocation
+    # drops the failed rotor); the MPCs may diverge there but must be reported, not crash.
+    for name in short:
+        assert everything[(name, "pid")]["status"] == "ok"
+        assert everything[(name, "lmpc")]["status"] in ("ok", "diverged")
     runs = {r["controller"]: r for r in result["runs"] if r["scenario"] == "circle"}
     assert runs["pid_tuned"]["status"] == "not run"
     for key in ("pid", "lmpc", "nmpc"):

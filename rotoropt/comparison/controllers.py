@@ -71,7 +71,8 @@ class GainsSource:
 
     gains: rotoropt.PidGains
     origin: str
-    """``"default"``, ``"file"`` or ``"tuned here"``."""
+    """``"default"``, ``"file"``, ``"tuned here"`` or ``"tuning failed"`` (no feasible
+    gains: the tuned PID is not flown)."""
     detail: str
     """The file path, or the tuner's message and wall time."""
 
@@ -121,7 +122,8 @@ class TunedGains:
                 f"cost {result.initial_cost:.4g} -> {result.cost:.4g}; {result.message}"
             )
             self._progress(detail)
-            source = GainsSource(result.gains, "tuned here", detail)
+            origin = "tuned here" if result.feasible else "tuning failed"
+            source = GainsSource(result.gains, origin, detail)
         else:
             source = None
         self._cache[preset] = source

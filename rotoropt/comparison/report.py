@@ -16,6 +16,7 @@ __all__ = ["scenario_figure", "summary_figure", "markdown", "ACCEPTANCE_RMSE"]
 ACCEPTANCE_RMSE = 0.01
 """m: the issue's bound on the Crazyflie circle (rotorpy's geometric controller: ~5 cm)."""
 _LABELS = {spec.key: spec.label for spec in CONTROLLERS}
+_FLOOR_MM = 1e-3
 _CURVES = ("circle", "fast_circle", "figure_eight", "mass_error")
 
 
@@ -57,8 +58,10 @@ def scenario_figure(scenario: Scenario, runs: list[Run], path: Path) -> Figure:
             top.set_xlabel("time (s)")
             top.set_ylabel("position (m)")
         top.legend(loc="best", fontsize=7)
-        middle.plot(t, 1e3 * r.position_error, lw=1)
+        # Floor at 1 um: below that the log axis only shows rounding in the first steps.
+        middle.plot(t, np.maximum(1e3 * r.position_error, _FLOOR_MM), lw=1)
         middle.set_yscale("log")
+        middle.set_ylim(bottom=_FLOOR_MM)
         middle.set_xlabel("time (s)")
         middle.set_ylabel("position error (mm)")
         middle.grid(True, alpha=0.3, which="both")
@@ -154,9 +157,16 @@ def _findings(scenarios: list[Scenario], runs: dict) -> list[str]:
                 else f"does NOT meet the bound: {rmse / ACCEPTANCE_RMSE:.2f}x it "
                 f"({1e3 * (rmse - ACCEPTANCE_RMSE):.1f} mm over)"
             )
+            lag = run.metrics.get("lag_estimate")
+            why = (
+                ""
+                if lag is None
+                else f" First-order estimate of the PID's lag error from its gains, "
+                f"r w^3 / (att_p pos_p vel_p): {_mm(lag)} mm (see below)."
+            )
             lines.append(
                 f"- {spec.label}: RMSE {_mm(rmse)} mm over the whole flight, "
-                f"{_mm(run.metrics['steady_rmse'])} mm after the 5 s ramp; {verdict}."
+                f"{_mm(run.metrics['steady_rmse'])} mm after the 5 s ramp; {verdict}.{why}"
             )
         lines.append("")
     lines.append("**Best position RMSE per scenario:**")
@@ -173,6 +183,7 @@ def _findings(scenarios: list[Scenario], runs: dict) -> list[str]:
             for c in CONTROLLERS
             if runs[(s.name, c.key)].status != "ok"
         ]
+        failed += [f"{_LABELS[r.controller]} {r.message}" for r in ok if r.message]
         lines.append(f"- {s.name}: {text}" + (f"; {', '.join(failed)}" if failed else "") + ".")
     lines.append("")
     return lines
@@ -246,6 +257,14 @@ def _notes() -> list[str]:
         "current reference row (position, velocity and acceleration feed-forward). On smooth "
         "references this preview, and the model-based feed-forward of attitude and inputs, "
         "is what separates sub-millimetre MPC tracking from the PID's lag.",
+        "- Why the PID lags on a circle: it feeds forward the reference velocity and "
+        "acceleration but not the jerk, so its attitude loop (bandwidth `att_p`, 1/s) "
+        "lets the thrust direction, which turns at the circle's rate `w`, lag by about "
+        "`w / att_p` rad. The position and velocity loops hold the resulting acceleration "
+        "error `r w^3 / att_p` with an error of about `r w^3 / (att_p pos_p vel_p)`. The "
+        "estimate given with each PID above is this formula evaluated with its gains; "
+        "gains tuned for steps and gusts (a lower `att_p`) track the circle worse. A jerk "
+        "(body-rate) feed-forward in the PID is the natural remedy (not tried here).",
         "- The MPCs' offset-free estimate removes constant errors (drag, the mass error) "
         "within a few tenths of a second; the PID's integrators are deliberately slow "
         "(docs/closed-loop.md) unless tuned.",

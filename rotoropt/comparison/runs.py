@@ -17,6 +17,8 @@ __all__ = ["Run", "fly_one"]
 
 _DT = 1e-3
 """Physics step (s) of every flight."""
+_LOST = 1.0
+"""m: a flight that ends farther than this from its reference has lost it."""
 _AT_LIMIT = 1e-3
 """A rotor command within this fraction of Omega_max of a bound counts as at the limit."""
 PID_TIMING = (
@@ -75,6 +77,7 @@ def figures_of_merit(scenario: Scenario, result, health: np.ndarray) -> dict:
     metrics = result.metrics()
     error = result.position_error
     steady = result.time >= scenario.steady_after
+    yaw_error = np.angle(np.exp(1j * (result["psi"] - result["ref_yaw"])))
     tilt = np.degrees(np.arccos(np.cos(result["phi"]) * np.cos(result["theta"])))
     return {
         "rmse": metrics.rmse,
@@ -87,7 +90,25 @@ def figures_of_merit(scenario: Scenario, result, health: np.ndarray) -> dict:
         "saturated_fraction": metrics.saturated_fraction,
         "rotor_limit_fraction": float(np.mean(_at_limit(result, health))),
         "max_tilt_deg": float(np.max(tilt)),
+        "max_yaw_error_deg": float(np.max(np.abs(np.degrees(yaw_error)))),
     }
+
+
+def _lag_estimate(scenario: Scenario, gains: rotoropt.PidGains) -> float | None:
+    """m: first-order estimate of the PID's steady error on a circle (``None`` otherwise).
+
+    The PID feeds forward velocity and acceleration but not jerk, so its attitude loop
+    (bandwidth ``att_p``) lets the thrust direction lag the reference, which turns at
+    ``w``, by about ``w / att_p``. The acceleration error ``r w^2 (w / att_p)`` is held
+    by the position and velocity loops with an error of about
+    ``r w^3 / (att_p pos_p vel_p)``.
+    """
+    reference = scenario.reference
+    if getattr(reference, "name", "") != "circle":
+        return None
+    w = 2 * math.pi / reference.period
+    loops = gains["att_p_roll"] * gains["pos_p_x"] * gains["vel_p_x"]
+    return reference.size * w**3 / loops
 
 
 def fly_one(
@@ -103,6 +124,8 @@ def fly_one(
     """
     if spec.kind == "pid" and gains is None:
         return Run(scenario.name, spec.key, "not run", "no tuned gains available")
+    if spec.kind == "pid" and gains.origin == "tuning failed":
+        return Run(scenario.name, spec.key, "not run", "the tuner found no feasible gains")
     controller = _controller(spec, model)
     start = time.perf_counter()
     try:
@@ -140,6 +163,7 @@ def fly_one(
             timing=PID_TIMING,
             gains=gains.origin,
             gains_detail=gains.detail,
+            lag_estimate=_lag_estimate(scenario, gains.gains),
         )
     else:
         info = result.controller_info
@@ -156,4 +180,6 @@ def fly_one(
     for key, value in metrics.items():
         if isinstance(value, float) and not math.isfinite(value):
             raise ValueError(f"{scenario.name}/{spec.key}: {key} = {value!r} is not finite")
-    return Run(scenario.name, spec.key, "ok", "", metrics, result)
+    lost = metrics["final_error"] > _LOST
+    message = f"lost the reference: final error {metrics['final_error']:.1f} m" if lost else ""
+    return Run(scenario.name, spec.key, "ok", message, metrics, result)
