@@ -101,6 +101,7 @@ def run(quick: bool = False) -> dict:
     from rotoropt._closed_loop import ClosedLoop
     from rotoropt._gains import default_gains
 
+    load_start = os.getloadavg()[0]
     cache = tempfile.mkdtemp(prefix="rotoropt-bench-")
     os.environ["ROTOROPT_CACHE_DIR"] = cache  # measure compile time from a cold cache
     model = rotoropt.Model(rotoropt.load_vehicle("hummingbird"))
@@ -144,6 +145,7 @@ def run(quick: bool = False) -> dict:
         f = lambda c=compiled: rotoropt.fly(model, step((1, 0, 0)), duration=seconds, compiled=c)  # noqa: E731
         fly_times[compiled] = _stats(seconds / 1e-3, _timed(f, repeats))
     results["fly"] = fly_times
+    results["load"] = (load_start, os.getloadavg()[0])
     markdown = _markdown(results, quick, count, seconds)
     return {"markdown": markdown, "results": results}
 
@@ -165,7 +167,9 @@ def _markdown(results: dict, quick: bool, count: int, seconds: float) -> list[st
         "C from CasADi codegen, gcc -O3 -march=native -ffp-contract=off, loaded with "
         "`casadi.external`). Steps/s: median (interquartile range) over the repeats, and the "
         "ratio to the issue's target. The machine is shared by other jobs; figures vary "
-        "by tens of percent between runs.",
+        "by tens of percent between runs; load average (1 min) at the start and end of this run: "
+        f"{results['load'][0]:.2f} / {results['load'][1]:.2f} (2 cores: above ~1, the figures "
+        "measure the contention, not rotoropt).",
         "",
         "| physics step | SX instructions per 10 steps | SX VM steps/s | compiled steps/s | "
         f"compiled batch of {count} vehicle-steps/s | compile s (logged / lean) |",
