@@ -117,7 +117,7 @@ def _us(value) -> str:
 def _row(run: Run) -> str:
     label = _LABELS[run.controller]
     if run.status != "ok":
-        return f"| {label} | {run.status}: {run.message} |" + " |" * 11
+        return f"| {label} | {run.status}: {run.message} |" + " |" * 10
     m = run.metrics
     return (
         f"| {label} | {_mm(m['rmse'])} | {_mm(m['steady_rmse'])} | {_mm(m['max_error'])} | "
@@ -241,7 +241,13 @@ def markdown(
         "",
     ]
     for s in scenarios:
-        lines += [f"## {s.name}: {s.title}", "", f"{s.note}. Duration {s.duration:g} s.", ""]
+        lines += [
+            f"## {s.name}: {s.title}",
+            "",
+            f"{s.note[0].upper()}{s.note[1:]}. Duration {s.duration:g} s; steady RMSE from "
+            f"t = {s.steady_after:g} s.",
+            "",
+        ]
         lines += [_HEADER]
         lines += [_row(runs[(s.name, c.key)]) for c in CONTROLLERS]
         lines += ["", f"![{s.name}](figures/comparison_{s.name}.png)", ""]

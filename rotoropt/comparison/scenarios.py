@@ -72,6 +72,7 @@ def scenarios(*, full: bool = False) -> list[Scenario]:
             cf,
             rotoropt.step((2.0, 0.0, -1.0), start=center),
             6.0 if full else 4.0,
+            steady_after=3.0,
             note="ideal step at t = 0; settling into a 2 % band (4 cm)",
         ),
         Scenario(
@@ -80,6 +81,7 @@ def scenarios(*, full: bool = False) -> list[Scenario]:
             rotoropt.load_vehicle("hummingbird"),
             rotoropt.step((2.0, 0.0, -1.0), start=center),
             6.0,
+            steady_after=3.0,
             note="the same step on the 0.5 kg hummingbird preset, for comparison with the "
             "Crazyflie",
         ),
@@ -122,6 +124,7 @@ def scenarios(*, full: bool = False) -> list[Scenario]:
             rotoropt.hold(center),
             6.0,
             disturbances=rotoropt.Disturbances(gust=gust),
+            steady_after=4.0,
             note="gust north, peak 5 m/s at t = 2 s, from t = 1 s to 3 s; it acts through "
             "the rotor H-force",
         ),
