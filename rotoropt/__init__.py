@@ -39,6 +39,7 @@ from ._disturbances import SensorNoise as SensorNoise
 from ._disturbances import Turbulence as Turbulence
 from ._errors import AllocationError as AllocationError
 from ._errors import CompileError as CompileError
+from ._errors import ExportError as ExportError
 from ._errors import GainsError as GainsError
 from ._errors import GimbalLockError as GimbalLockError
 from ._errors import NonEquilibriumWarning as NonEquilibriumWarning
@@ -46,6 +47,8 @@ from ._errors import SimulationError as SimulationError
 from ._errors import TrajectoryError as TrajectoryError
 from ._errors import TrimError as TrimError
 from ._errors import VehicleError as VehicleError
+from ._export import ExportResult as ExportResult
+from ._export import export_c as export_c
 from ._flight_result import BatchResult as BatchResult
 from ._flight_result import FlightResult as FlightResult
 from ._fly import Controller as Controller
@@ -95,6 +98,8 @@ from ._trim import FlightCondition as FlightCondition
 from ._trim import Trim as Trim
 from ._trim import Trimmer as Trimmer
 from ._trim import trim as trim
+from ._tuning import TuningResult as TuningResult
+from ._tuning import tune_pid as tune_pid
 from ._vehicle import Aero as Aero
 from ._vehicle import BladeGeometry as BladeGeometry
 from ._vehicle import Motor as Motor
