@@ -1,23 +1,44 @@
 """rotoropt: modelling, analysis and control of multicopters on one symbolic CasADi model.
 
 Vehicle description
-    :class:`Vehicle` (and :class:`Rotor`, :class:`Propeller`, :class:`Motor`,
-    :class:`BladeGeometry`, :class:`Aero`), :func:`load_vehicle`, :func:`preset_names`.
-Model
-    :class:`Model`: the named CasADi Functions ``dynamics``, ``dynamics_motors``,
-    ``wrench``, ``electrical`` and the allocation matrix.
-Allocation
-    :func:`allocate`, :func:`allocation_inverse`, :func:`hover_rotor_speeds`.
-Integration and simulation
-    :class:`ButcherTableau` (:data:`RK4` and others), :func:`explicit_rk_step`,
-    :func:`cvodes_step`, :func:`simulate`.
-Closed loop
-    :func:`fly`, :func:`fly_batch`, :class:`FlightResult`, :class:`Controller`,
-    :class:`PidGains`, :func:`default_gains`, :func:`load_gains`, :func:`save_gains`.
+    :class:`Vehicle` (with :class:`Rotor`, :class:`Propeller`, :class:`Motor`,
+    :class:`BladeGeometry`, :class:`Aero`), :func:`load_vehicle`, :func:`vehicle_from_dict`,
+    :func:`preset_names`.
 Physics building blocks
-    :mod:`rotoropt.physics`: frames, propeller, motor, aerodynamics, rigid body.
+    :mod:`rotoropt.physics`: frames, propeller (quadratic, blade element/momentum), BLDC motor,
+    aerodynamic drag, rigid body; pure functions of CasADi expressions.
+Model
+    :class:`Model`: the named CasADi Functions ``dynamics``, ``dynamics_motors`` (and their
+    ``_wind`` / ``_param`` forms), ``wrench``, ``electrical``, ``hold_voltage`` and the
+    allocation matrix; :data:`STATE_NAMES`.
+Integration and simulation
+    :class:`ButcherTableau` (:data:`EULER`, :data:`HEUN`, :data:`RK3`, :data:`RK4`),
+    :func:`explicit_rk_step`, :func:`cvodes_step`, :func:`simulate`, :class:`SimulationResult`.
+Operating points
+    :func:`trim`, :class:`Trim`, :class:`Trimmer`, :class:`FlightCondition`; :func:`linearize`
+    (python-control ``StateSpace``, :data:`WRENCH_NAMES`); :func:`modes`,
+    :func:`motor_time_constants`, :func:`controllability`; rotor failures: :func:`acai`,
+    :func:`failure_analysis`, :func:`thrust_allocation`.
+Control
+    :func:`allocate`, :func:`allocation_inverse`, :func:`hover_rotor_speeds`; the cascaded PID's
+    :class:`PidGains`, :class:`GainLayout`, :func:`default_gains`, :func:`load_gains`,
+    :func:`save_gains`; :class:`LinearMpc`, :class:`NonlinearMpc`, :class:`MpcConfig`,
+    :class:`MpcWeights`.
+Closed loop
+    :func:`fly`, :func:`fly_batch`, :class:`FlightResult`, :class:`BatchResult`, the
+    :class:`Controller` protocol; references (:mod:`rotoropt.references`: :func:`hold`,
+    :func:`step`, :func:`waypoints`, :func:`circle`, :func:`figure_eight`, :func:`helix`,
+    :func:`min_snap`); :class:`Disturbances` (:class:`Gust`, :class:`Turbulence`,
+    :class:`RotorFault`, :class:`Mismatch`, :class:`SensorNoise`); :func:`flight_metrics`.
+Tuning and export
+    :func:`tune_pid`, :class:`TuningResult`; :func:`export_c` (self-contained C code).
+Errors
+    :class:`VehicleError`, :class:`TrimError`, :class:`AllocationError`,
+    :class:`GimbalLockError`, :class:`SimulationError`, :class:`GainsError`, ...; all bad input
+    is a ``ValueError`` subclass, all failed runs a ``RuntimeError`` subclass.
 
-Conventions (NED/FRD, ZYX Euler angles, state order, signs) are in ``docs/conventions.md``.
+Conventions (NED/FRD, ZYX Euler angles, state order, signs) are in ``docs/conventions.md``;
+the command line is ``rotoropt --help``.
 """
 
 from . import physics as physics
