@@ -111,7 +111,7 @@ class TunedGains:
         source: GainsSource | None
         if path is not None:
             gains = rotoropt.load_gains(path, base=rotoropt.default_gains(vehicle))
-            source = GainsSource(gains, "file", str(path))
+            source = GainsSource(gains, "file", _shown(path))
         elif self.allow_tuning:
             preset_vehicle = rotoropt.load_vehicle(preset)
             self._progress(f"no {preset}-tuned.toml: tuning the PID here ({_TUNE_OPTIONS})")
@@ -128,6 +128,14 @@ class TunedGains:
             source = None
         self._cache[preset] = source
         return source
+
+
+def _shown(path: Path) -> str:
+    """``path`` relative to the working directory when it lies below it."""
+    try:
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
 
 
 def pid_period_function(model: rotoropt.Model, gains: rotoropt.PidGains) -> ca.Function:

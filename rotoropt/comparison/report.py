@@ -186,6 +186,16 @@ def _findings(scenarios: list[Scenario], runs: dict) -> list[str]:
         failed += [f"{_LABELS[r.controller]} {r.message}" for r in ok if r.message]
         lines.append(f"- {s.name}: {text}" + (f"; {', '.join(failed)}" if failed else "") + ".")
     lines.append("")
+    step = [runs.get(("step", c.key)) for c in CONTROLLERS if c.kind == "python"]
+    if any(run is not None and run.status == "diverged" for run in step):
+        lines += [
+            "On the Crazyflie step the MPCs diverge at once: the QP asks for a large "
+            "pitch moment, and the Crazyflie's motors (72 ms lag, no active braking) do "
+            "not follow the command the MPCs assume is applied at once (neither MPC models "
+            "the motor dynamics, docs/mpc.md). With ideal actuators "
+            "(`rotoropt.fly(..., motors=False)`) the linear MPC flies the same step.",
+            "",
+        ]
     return lines
 
 
@@ -268,8 +278,9 @@ def _notes() -> list[str]:
         "lets the thrust direction, which turns at the circle's rate `w`, lag by about "
         "`w / att_p` rad. The position and velocity loops hold the resulting acceleration "
         "error `r w^3 / att_p` with an error of about `r w^3 / (att_p pos_p vel_p)`. The "
-        "estimate given with each PID above is this formula evaluated with its gains; "
-        "gains tuned for steps and gusts (a lower `att_p`) track the circle worse. A jerk "
+        "estimate given with each PID above is this formula evaluated with its gains (it "
+        "leaves out the derivative terms and the motor lag). The tuner's scenarios are "
+        "steps and a gust, not curves, so tuned gains need not track a circle better. A jerk "
         "(body-rate) feed-forward in the PID is the natural remedy (not tried here).",
         "- The MPCs' offset-free estimate removes constant errors (drag, the mass error) "
         "within a few tenths of a second; the PID's integrators are deliberately slow "
