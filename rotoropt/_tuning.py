@@ -39,6 +39,9 @@ _LOOPS_XY = ("pos_p", "vel_p", "vel_i", "vel_d")
 _LOOPS_RP = ("att_p", "rate_p", "rate_i", "rate_d")
 # Gains whose default is 0 get this scale and the range [0, 4 scale].
 _ZERO_SCALE = {"vel_d": 0.05, "rate_d": 0.02}
+# The CasADi grid (200 log-spaced points per channel) misses the true peak of |S| by up to
+# 0.1 % (measured against python-control's 4000 points on tuned gains); bound Ms_max / 1.003.
+_MS_SAFETY = 1.003
 
 
 def decision_groups(
@@ -160,7 +163,7 @@ def tuning_problem(
         )
         g_parts.append(sensitivity(gains))
         ms_function = ca.Function("ms", [theta], [sensitivity(gains)])
-        g_upper.append(np.full(len(s_labels), float(ms_max)))
+        g_upper.append(np.full(len(s_labels), float(ms_max) / _MS_SAFETY))
         labels = labels + s_labels
     return _Problem(
         groups,
@@ -267,6 +270,7 @@ def tune_pid(
     multi_start: int = 1,
     seed: int = 0,
     compile: bool = True,
+    solver_options: dict | None = None,
     progress: Callable[[Progress], None] | None = None,
 ) -> TuningResult:
     """Tune the cascaded PID of ``vehicle`` on its nonlinear closed loop.
@@ -303,6 +307,8 @@ def tune_pid(
         Compile the closed-loop period and its derivatives with the C compiler (CasADi JIT,
         a few seconds); each gradient is then several times faster than on the SX virtual
         machine.
+    solver_options : dict, optional
+        Extra ipopt options (``"ipopt.<name>"`` keys) over those of :func:`minimise`.
     progress : callable, optional
         Receives a :class:`Progress` per iteration (the library never prints).
 
@@ -334,18 +340,32 @@ def tune_pid(
         compile=compile,
     )
     theta0 = problem.theta_of(initial)
+    # Gains that already exceed the headroom/tilt limits (a high thrust-to-weight vehicle
+    # overshooting max_tilt in a step, say) get the defaults' own excess as the bound:
+    # the tuned gains may not be worse than the defaults, and the message says so.
+    upper_g, note = problem.upper_g.copy(), ""
+    excess0 = problem.simulation.values(theta0)[1]
+    if excess0 > 0:
+        upper_g[0] = excess0
+        note = (
+            f" (the initial gains exceed the headroom/tilt limits by {excess0:.3g}; that "
+            "excess was the bound)"
+        )
+    options = {"ipopt.limited_memory_max_history": 30}
+    options.update(solver_options or {})
     solution = minimise(
         problem.cost,
         theta0,
         problem.lower,
         problem.upper,
         constraint=problem.constraint,
-        constraint_upper=problem.upper_g,
+        constraint_upper=upper_g,
         labels=problem.labels,
         progress=progress,
         max_iter=max_iter,
         multi_start=multi_start,
         seed=seed,
+        solver_options=options,
     )
     tuned = PidGains.from_vector(
         problem.gains(solution.x), outer_rate=initial.outer_rate, inner_rate=initial.inner_rate
@@ -363,7 +383,7 @@ def tune_pid(
         initial_cost=solution.initial_cost,
         success=solution.success,
         feasible=solution.feasible,
-        message=solution.message,
+        message=solution.message + note,
         history=solution.history,
         margins=margins,
         initial_margins=before,

@@ -3,7 +3,8 @@
 :func:`tune_derivative_free` minimises the cost of a :func:`rotoropt._tuning.tuning_problem`
 with scipy's Nelder-Mead or differential evolution, calling the same compiled
 simulation (:class:`rotoropt._tuning_function.SimulationFunction`, cost only, no gradient)
-and the same constraints: a point that violates the headroom or ``Ms`` constraints is
+and the same constraints (the headroom bound relaxed to the initial gains' excess, as in
+:func:`rotoropt.tune_pid`): a point that violates the headroom or ``Ms`` constraints is
 charged ``J + 10 (1 + sum of violations)``, so any feasible point beats any infeasible one,
 and the best *feasible* point seen is returned.
 """
@@ -103,7 +104,7 @@ def tune_derivative_free(
         theta = np.clip(np.asarray(theta, float), lower, upper)
         count[0] += 1
         cost, headroom, _ = problem.simulation.values(theta)
-        violation = max(headroom, 0.0)
+        violation = max(headroom - allowed, 0.0)
         if n_ms:
             ms = np.asarray(problem.constraint_ms(theta), float).ravel()
             violation += float(np.sum(np.maximum(ms - ms_bound, 0.0)))
@@ -116,7 +117,8 @@ def tune_derivative_free(
             return 1e3 * _PENALTY
         return cost if violation <= 1e-9 else cost + _PENALTY * (1.0 + violation)
 
-    initial_cost = problem.simulation.values(theta0)[0]
+    initial_cost, initial_headroom, _ = problem.simulation.values(theta0)
+    allowed = max(initial_headroom, 0.0)  # as tune_pid: never worse than the initial gains
     try:
         if method == "nelder-mead":
             # Initial simplex: +25 % on each scaled gain (about 1), clipped to the bounds.

@@ -88,6 +88,11 @@ class SimulationFunction(ca.Callback):
     def get_sparsity_out(self, i):
         return ca.Sparsity.dense(1, 1)
 
+    @property
+    def objective(self) -> TuningObjective:
+        """The wrapped scenarios (numeric cost and gradient of the full gain vector)."""
+        return self._objective
+
     def gains(self, theta) -> np.ndarray:
         return self._base + self._mapping @ np.asarray(theta, float).ravel()
 

@@ -135,8 +135,9 @@ def test_derivative_free_baseline_keeps_best_feasible(small_problem):
     theta = problem.theta_of(result.gains)
     j, headroom, _ = problem.simulation.values(theta)
     assert j == pytest.approx(result.cost, rel=1e-9)
-    if result.feasible:
-        assert headroom <= 0
+    initial_headroom = problem.simulation.values(problem.theta_of(gains))[1]
+    if result.feasible:  # never worse than the initial gains' excess (the relaxed bound)
+        assert headroom <= max(initial_headroom, 0.0)
     else:  # no feasible point seen (the defaults saturate here): the initial gains back
         assert result.gains == gains and result.cost == result.initial_cost
     de = tune_derivative_free(problem, gains, method="differential-evolution", max_evaluations=20)

@@ -1,0 +1,306 @@
+"""Study: tune the cascaded PID of several presets by gradient-based optimisation.
+
+    python studies/tune_pid.py [--full] [--out docs] [--gains DIR]
+
+For every preset: :func:`rotoropt.tune_pid` (ipopt, CasADi gradients through the
+unrolled nonlinear closed loop, Ms <= 1.7 on every loop), then a derivative-free
+baseline (scipy Nelder-Mead, and differential evolution on the first preset) on the same
+compiled objective and constraints. Writes ``tune_pid.md`` and ``tune_pid.json`` to
+``--out``, figures ``figures/tune_<preset>_steps.png`` (steps flown with
+:func:`rotoropt.fly`, default against tuned gains) and ``figures/tune_<preset>_bode.png``
+(python-control loop frequency responses before and after), and the tuned gains to
+``<gains>/<preset>-tuned.toml`` (read by ``rotoropt fly --gains``; default folder
+``studies/gains`` with ``--full``, ``<out>/gains`` otherwise).
+
+The short setting (default, for CI) tunes the Crazyflie on 1 s scenarios with a few
+iterations; ``--full`` tunes four presets on the 5 s scenarios of the issue (500 Hz).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+
+import rotoropt
+from rotoropt._robustness import loop_responses
+from rotoropt._tuning import tuning_problem
+from rotoropt._tuning_baseline import tune_derivative_free
+
+ROOT = Path(__file__).resolve().parents[1]
+DT = 2e-3  # 500 Hz physics, as in the tuning objective
+FULL = {
+    "presets": ("crazyflie", "hummingbird", "racer-5in", "hexacopter"),
+    "duration": 5.0,
+    "max_iter": 40,
+    "nelder_mead": 600,
+    "differential_evolution": 1600,
+    "fly": 5.0,
+}
+SHORT = {
+    "presets": ("crazyflie",),
+    "duration": 1.0,
+    "max_iter": 6,
+    "nelder_mead": 40,
+    "differential_evolution": 0,
+    "fly": 2.0,
+}
+STEPS = (
+    ("north", (1.0, 0.0, 0.0), 0.0),
+    ("up", (0.0, 0.0, -1.0), 0.0),
+    ("yaw", (0.0, 0.0, 0.0), math.pi / 2),
+)
+
+
+def progress(message: str) -> None:
+    print(f"[tune_pid] {message}", file=sys.stderr, flush=True)
+
+
+def flights(model, gains, duration: float) -> dict:
+    """The step flights (``rotoropt.fly``) with these gains: results and metrics."""
+    out = {}
+    for name, target, yaw in STEPS:
+        reference = rotoropt.references.step(target, yaw=yaw, start_yaw=0.0)
+        out[name] = rotoropt.fly(model, reference, gains=gains, duration=duration, dt=DT)
+    return out
+
+
+def summary(margins: dict) -> dict:
+    values = [m.to_dict() for m in margins.values()]
+    gm = [v["gain_margin_db"] for v in values if v["gain_margin_db"] is not None]
+    pm = [v["phase_margin_deg"] for v in values if v["phase_margin_deg"] is not None]
+    return {
+        "ms_max": max(m.ms for m in margins.values()),
+        "gm_min_db": min(gm) if gm else None,
+        "pm_min_deg": min(pm) if pm else None,
+        "all_stable": all(m.stable for m in margins.values()),
+    }
+
+
+def row_metrics(flown: dict) -> dict:
+    north = flown["north"].metrics()
+    up = flown["up"].metrics()
+    return {
+        "overshoot_north": north.overshoot,
+        "settling_north_s": north.settling_time,
+        "overshoot_up": up.overshoot,
+        "settling_up_s": up.settling_time,
+        "energy_J": sum(f.metrics().energy for f in flown.values()),
+    }
+
+
+def step_figure(name: str, before: dict, after: dict, path: Path) -> None:
+    fig = Figure(figsize=(11, 3.6), layout="constrained")
+    axes = fig.subplots(1, 3)
+    for ax, (label, target, _) in zip(axes, STEPS, strict=True):
+        for flown, style, which in ((before, "--", "default"), (after, "-", "tuned")):
+            f = flown[label]
+            if label == "yaw":
+                ax.plot(f.time, np.degrees(f.state[:, 8]), style, label=which)
+                ax.set_ylabel("yaw (deg)")
+            else:
+                axis = int(np.argmax(np.abs(target)))
+                sign = np.sign(target[axis])
+                ax.plot(f.time, sign * f.state[:, axis], style, label=which)
+                ax.set_ylabel(f"{label} (m)")
+        ax.set_title(f"{label} step")
+        ax.set_xlabel("time (s)")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="lower right")
+    fig.suptitle(f"{name}: steps flown with rotoropt.fly, default vs tuned gains")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+
+
+def bode_figure(name: str, problem, before, after, path: Path) -> None:
+    omega = np.logspace(-1, math.log10(math.pi * before.inner_rate), 600)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # polynomial conditioning warnings (tiny inertias)
+        l0 = loop_responses(problem.channels, problem.system, before.vector(), omega)
+        l1 = loop_responses(problem.channels, problem.system, after.vector(), omega)
+    loops = ("roll rate", "roll", "east velocity", "east", "yaw rate", "vertical velocity")
+    fig = Figure(figsize=(11, 6), layout="constrained")
+    mag, phase = fig.subplots(2, 1, sharex=True)
+    for k, loop in enumerate(loops):
+        color = f"C{k}"
+        for response, style in ((l0[loop], "--"), (l1[loop], "-")):
+            mag.semilogx(omega, 20 * np.log10(np.abs(response)), style, color=color)
+            phase.semilogx(omega, np.degrees(np.unwrap(np.angle(response))), style, color=color)
+        mag.plot([], [], "-", color=color, label=loop)
+    mag.plot([], [], "k--", label="default")
+    mag.plot([], [], "k-", label="tuned")
+    mag.axhline(0, color="k", lw=0.5)
+    phase.axhline(-180, color="k", lw=0.5)
+    mag.set_ylabel("|L| (dB)")
+    mag.set_ylim(-40, 60)
+    phase.set_ylabel("phase of L (deg)")
+    phase.set_xlabel("frequency (rad/s)")
+    mag.legend(ncol=4, fontsize=8)
+    for ax in (mag, phase):
+        ax.grid(True, which="both", alpha=0.3)
+    fig.suptitle(f"{name}: loop transfer functions at hover (inner loops closed)")
+    fig.savefig(path, dpi=110)
+
+
+def tune_preset(name: str, setting: dict, out: Path, gains_dir: Path, first: bool) -> dict:
+    model = rotoropt.Model(rotoropt.load_vehicle(name))
+    initial = rotoropt.default_gains(model, dt=DT)
+
+    def show(step) -> None:
+        if step.iteration % 5 == 0:
+            progress(
+                f"{name}: start {step.start} iteration {step.iteration:3d} cost "
+                f"{step.cost:.5f} violation {step.violation:.1e} ({step.elapsed:.1f} s)"
+            )
+
+    result = rotoropt.tune_pid(
+        model,
+        initial=initial,
+        duration=setting["duration"],
+        dt=DT,
+        max_iter=setting["max_iter"],
+        progress=show,
+    )
+    saved = result.save(gains_dir / f"{name}-tuned.toml")
+    progress(f"{name}: {result.message} ({result.wall_time:.1f} s); gains -> {saved}")
+    problem = tuning_problem(model, initial, duration=setting["duration"], dt=DT, compile=True)
+    baselines = []
+    for method, budget in (
+        ("nelder-mead", setting["nelder_mead"]),
+        ("differential-evolution", setting["differential_evolution"] if first else 0),
+    ):
+        if budget:
+            base = tune_derivative_free(problem, initial, method=method, max_evaluations=budget)
+            baselines.append(base.to_dict())
+            progress(
+                f"{name}: {method} cost {base.initial_cost:.5f} -> {base.cost:.5f} in "
+                f"{base.evaluations} simulations, {base.wall_time:.1f} s"
+            )
+    before = flights(model, initial, setting["fly"])
+    after = flights(model, result.gains, setting["fly"])
+    figures = out / "figures"
+    step_figure(name, before, after, figures / f"tune_{name}_steps.png")
+    bode_figure(name, problem, initial, result.gains, figures / f"tune_{name}_bode.png")
+    _, _, terms0 = problem.simulation.values(problem.theta_of(initial))
+    _, _, terms1 = problem.simulation.values(problem.theta_of(result.gains))
+    return {
+        "preset": name,
+        "result": result.to_dict(),
+        "baselines": baselines,
+        "before": {
+            "cost": result.initial_cost,
+            "itae": float(terms0[0]),
+            **row_metrics(before),
+            **summary(result.initial_margins),
+        },
+        "after": {
+            "cost": result.cost,
+            "itae": float(terms1[0]),
+            **row_metrics(after),
+            **summary(result.margins),
+        },
+        "gains_file": str(saved),
+    }
+
+
+def _f(value, digits: int = 3) -> str:
+    if value is None:
+        return "-"
+    return f"{value:.{digits}g}"
+
+
+def markdown(rows: list[dict], setting: dict, full: bool, elapsed: float) -> str:
+    lines = [
+        "# Tuning the cascaded PID (study `studies/tune_pid.py`)",
+        "",
+        f"Generated by `python studies/tune_pid.py{' --full' if full else ''}` in "
+        f"{elapsed:.0f} s. Scenarios: 1 m steps north, east, up, a 90 deg yaw step and a "
+        f"gust in hover, {setting['duration']:g} s each at 500 Hz; ITAE objective, Ms <= 1.7; "
+        f"ipopt at most {setting['max_iter']} iterations. Flights for overshoot, settling "
+        f"and energy: `rotoropt.fly`, {setting['fly']:g} s per step, dt = 2 ms. "
+        "Margins: python-control, every loop of the cascade (inner loops closed); the table "
+        "gives the largest Ms and the smallest gain and phase margins over the loops.",
+        "",
+        "| preset | gains | cost J | ITAE | overshoot N | settling N (s) | overshoot up |"
+        " settling up (s) | energy (J) | max Ms | min GM (dB) | min PM (deg) | wall (s) |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for row in rows:
+        for which in ("before", "after"):
+            r = row[which]
+            wall = _f(row["result"]["wall_time"], 3) if which == "after" else ""
+            lines.append(
+                f"| {row['preset']} | {'default' if which == 'before' else 'tuned'} | "
+                f"{r['cost']:.4f} | {r['itae']:.4f} | {_f(r['overshoot_north'])} | "
+                f"{_f(r['settling_north_s'])} | {_f(r['overshoot_up'])} | "
+                f"{_f(r['settling_up_s'])} | {r['energy_J']:.3g} | {r['ms_max']:.3f} | "
+                f"{_f(r['gm_min_db'])} | {_f(r['pm_min_deg'])} | {wall} |"
+            )
+    lines += [
+        "",
+        "## Gradient tuner against derivative-free search (same objective, same simulator)",
+        "",
+        "Both call the same compiled simulation of the scenarios; the derivative-free runs "
+        "charge infeasible points (headroom or Ms violated) a penalty and keep the best "
+        "feasible point. Wall time of the gradient tuner is the whole `tune_pid` call "
+        "(building, loading the cached libraries, solving, margins); the baselines' is the "
+        "search alone (the problem is built before).",
+        "",
+        "| preset | method | final cost | simulations | wall (s) |",
+        "|---|---|---:|---:|---:|",
+    ]
+    for row in rows:
+        res = row["result"]
+        lines.append(
+            f"| {row['preset']} | ipopt + CasADi gradients | {res['cost']:.4f} | "
+            f"{res['iterations']} iterations | {res['wall_time']:.1f} |"
+        )
+        for base in row["baselines"]:
+            lines.append(
+                f"| {row['preset']} | {base['method']} | {base['cost']:.4f} | "
+                f"{base['evaluations']} | {base['wall_time']:.1f} |"
+            )
+    lines += ["", "Figures: `figures/tune_<preset>_steps.png`, `figures/tune_<preset>_bode.png`."]
+    for row in rows:
+        lines.append(f"- {row['preset']}: {row['result']['message']}")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--full", action="store_true", help="four presets, 5 s scenarios")
+    parser.add_argument("--out", default="docs", help="output folder (docs)")
+    parser.add_argument("--gains", default=None, help="folder of the tuned gains files")
+    args = parser.parse_args(argv)
+    setting = FULL if args.full else SHORT
+    out = Path(args.out)
+    gains_dir = (
+        Path(args.gains)
+        if args.gains
+        else (ROOT / "studies" / "gains" if args.full else out / "gains")
+    )
+    gains_dir.mkdir(parents=True, exist_ok=True)
+    began = time.perf_counter()
+    rows = []
+    for k, name in enumerate(setting["presets"]):
+        progress(f"tuning {name} ({k + 1}/{len(setting['presets'])})")
+        rows.append(tune_preset(name, setting, out, gains_dir, first=k == 0))
+    elapsed = time.perf_counter() - began
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "tune_pid.json").write_text(
+        json.dumps({"setting": setting, "rows": rows, "elapsed_s": elapsed}, indent=1) + "\n"
+    )
+    (out / "tune_pid.md").write_text(markdown(rows, setting, args.full, elapsed))
+    progress(f"wrote {out / 'tune_pid.md'} and {out / 'tune_pid.json'} ({elapsed:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

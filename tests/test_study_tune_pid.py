@@ -1,0 +1,28 @@
+"""The tune_pid study runs (short setting) and its outputs say what they should."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+from rotoropt._gains import load_gains
+
+STUDY = Path(__file__).parents[1] / "studies" / "tune_pid.py"
+
+
+def test_study_short_setting(tmp_path, capsys):
+    spec = importlib.util.spec_from_file_location("tune_pid_study", STUDY)
+    study = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(study)
+    assert study.main(["--out", str(tmp_path)]) == 0
+    assert "[tune_pid]" in capsys.readouterr().err  # progress lines
+    result = json.loads((tmp_path / "tune_pid.json").read_text())
+    (row,) = result["rows"]
+    assert row["after"]["cost"] < row["before"]["cost"]
+    # python-control's Ms on its dense grid holds the bound (the CasADi bound is 0.3 % tighter).
+    assert row["after"]["ms_max"] <= 1.7 and row["after"]["all_stable"]
+    assert row["baselines"] and row["baselines"][0]["method"] == "nelder-mead"
+    gains = load_gains(tmp_path / "gains" / "crazyflie-tuned.toml")
+    assert gains["rate_p_roll"] == row["result"]["gains"]["rate_p_roll"]
+    for kind in ("steps", "bode"):
+        assert (tmp_path / "figures" / f"tune_crazyflie_{kind}.png").stat().st_size > 1000
+    assert "| crazyflie | tuned |" in (tmp_path / "tune_pid.md").read_text()
