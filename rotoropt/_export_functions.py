@@ -54,6 +54,8 @@ _CONTROLLER_UNITS = {
     "acc_des": "m/s^2 NED",
     "yaw_ref": "rad",
     "yaw_rate_ff": "rad/s",
+    "acc_ff_prev": "m/s^2 NED",
+    "jerk_ff": "m/s^3 NED",
     "rate_int": "rad/s^2",
     "rate_prev": "rad/s",
     "rate_dfilt": "rad/s^2",

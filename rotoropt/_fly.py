@@ -151,6 +151,7 @@ def initial_controller_state(loop: ClosedLoop, x: np.ndarray, reference_row, hov
     xc[sl["vel_prev"]] = r_bn @ x[3:6]
     xc[sl["rate_prev"]] = x[9:12]
     xc[sl["yaw_ref"]] = reference_row[9]
+    xc[sl["acc_ff_prev"]] = reference_row[6:9]  # no jerk spike at the first update
     xc[sl["omega_cmd"]] = hover
     return xc
 

@@ -52,6 +52,8 @@ CONTROLLER_STATE = (
     ("acc_des", 3),
     ("yaw_ref", 1),
     ("yaw_rate_ff", 1),
+    ("acc_ff_prev", 3),
+    ("jerk_ff", 3),
     ("rate_int", 3),
     ("rate_prev", 3),
     ("rate_dfilt", 3),
@@ -197,6 +199,9 @@ def outer_update(measured, reference, gains, gravity, state, n_rotors, period) -
         _clamp_integrator(integral[2], increment[2], out_z, g["int_limit_z"]),
     )
     yaw_ref, yaw_rate = reference[9], reference[10]
+    # Jerk of the reference from successive acceleration feed-forwards (one outer period
+    # behind); the inner loop turns it into an attitude-rate feed-forward.
+    jerk = (reference[6:9] - state[sl["acc_ff_prev"]]) / period
     new_state = ca.vertcat(
         new_integral,
         velocity,
@@ -204,9 +209,30 @@ def outer_update(measured, reference, gains, gravity, state, n_rotors, period) -
         acc,
         yaw_ref,
         yaw_rate,
+        reference[6:9],
+        jerk,
         state[sl["rate_int"].start :],
     )
     return OuterOutput(new_state, v_ref, acc)
+
+
+def _attitude_for_acceleration(acc, psi, gravity):
+    """Roll and pitch (rad) whose thrust direction gives the NED acceleration ``acc`` at yaw
+    ``psi``: exact inversion in the heading frame."""
+    heading = rot_z(psi) @ (acc - ca.vertcat(0, 0, gravity))  # specific force of the thrust
+    phi = ca.atan2(heading[1], ca.sqrt(heading[0] ** 2 + heading[2] ** 2))
+    theta = ca.atan2(-heading[0], -heading[2])
+    return phi, theta
+
+
+def _attitude_rate_feedforward(acc, psi, gravity, jerk):
+    """d(phi, theta)/dt (rad/s) of :func:`_attitude_for_acceleration` along ``jerk`` (m/s^3),
+    at constant yaw."""
+    a, j = ca.SX.sym("a", 3), ca.SX.sym("j", 3)
+    psi_s, g_s = ca.SX.sym("psi"), ca.SX.sym("g")
+    attitude = ca.vertcat(*_attitude_for_acceleration(a, psi_s, g_s))
+    derivative = ca.Function("attitude_rate_ff", [a, psi_s, g_s, j], [ca.jtimes(attitude, a, j)])
+    return derivative(acc, psi, gravity, jerk)
 
 
 def inner_update(
@@ -223,17 +249,17 @@ def inner_update(
     phi, theta, psi = measured[6], measured[7], measured[8]
     rates = measured[9:12]
     acc = state[sl["acc_des"]]
-    force = acc - ca.vertcat(0, 0, gravity)  # specific force of the thrust, NED
-    heading = rot_z(psi) @ force
-    phi_ref = ca.atan2(heading[1], ca.sqrt(heading[0] ** 2 + heading[2] ** 2))
-    theta_ref = ca.atan2(-heading[0], -heading[2])
+    phi_ref, theta_ref = _attitude_for_acceleration(acc, psi, gravity)
+    # Attitude-rate feed-forward: the exact directional derivative of the inversion above
+    # along the reference jerk, so that curved paths do not lag by the attitude loop.
+    rate_ff = _attitude_rate_feedforward(acc, psi, gravity, state[sl["jerk_ff"]])
     tilt = ca.fmax(ca.cos(phi) * ca.cos(theta), 0.5)
     thrust = mass * (gravity - acc[2]) / tilt
     yaw_ref = state[sl["yaw_ref"]]
     attitude_error = ca.vertcat(phi_ref - phi, theta_ref - theta, wrap_angle(yaw_ref - psi))
     euler_rate = ca.vertcat(
-        g["att_p_roll"] * attitude_error[0],
-        g["att_p_pitch"] * attitude_error[1],
+        g["att_p_roll"] * attitude_error[0] + rate_ff[0],
+        g["att_p_pitch"] * attitude_error[1] + rate_ff[1],
         _sqrt_p(attitude_error[2], g["att_p_yaw"], g["max_yaw_accel"]),
     )
     euler_rate = ca.vertcat(

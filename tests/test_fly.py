@@ -230,3 +230,13 @@ def test_batch_rejects_mixed_structures(models):
         fly_batch(
             [models("hummingbird"), models("hexacopter")], hold(), duration=0.1, compiled=False
         )
+
+
+def test_crazyflie_circle_tracks_within_a_centimetre():
+    """Issue 6's acceptance line for the PID: radius 1 m at 0.2 Hz on the Crazyflie without
+    aerodynamic effects, default gains, motor dynamics. Velocity, acceleration and the
+    attitude-rate (jerk) feed-forward leave only the one-outer-period delay of the jerk
+    estimate, well under 1 cm (measured ~0.8 mm)."""
+    vehicle = rotoropt.load_vehicle("crazyflie").replace(aero=rotoropt.Aero())
+    flight = rotoropt.fly(vehicle, rotoropt.circle(1.0, 5.0), duration=15.0)
+    assert flight.metrics().rmse < 0.01

@@ -179,3 +179,19 @@ def test_speed_loop_voltage_is_clipped():
     hold, slope = ca.DM([5.0, 5.0]), ca.DM([0.02, 0.02])
     v = speed_loop_voltage(ca.DM([400.0, 400.0]), ca.DM([0.0, 800.0]), 2.0, hold, slope, 12.6)
     np.testing.assert_allclose(np.asarray(v).ravel(), [12.6, 0.0])
+
+
+def test_attitude_rate_feedforward_is_the_derivative_of_the_inversion():
+    """The feed-forward is d/dt of the roll/pitch inversion along the jerk: compare with a
+    central difference of the inversion itself (step 1e-6 s: truncation ~1e-12 against a
+    curvature of order 1, rounding ~1e-10, so 1e-7 relative is safe)."""
+    from rotoropt._pid import _attitude_for_acceleration, _attitude_rate_feedforward
+
+    acc, psi, gravity = np.array([1.3, -0.7, -0.4]), 0.6, 9.81
+    jerk = np.array([0.9, 1.4, -0.3])
+    h = 1e-6
+    plus = np.array([float(a) for a in _attitude_for_acceleration(acc + h * jerk, psi, gravity)])
+    minus = np.array([float(a) for a in _attitude_for_acceleration(acc - h * jerk, psi, gravity)])
+    expected = (plus - minus) / (2 * h)
+    got = np.asarray(_attitude_rate_feedforward(acc, psi, gravity, jerk), dtype=float).ravel()
+    np.testing.assert_allclose(got, expected, rtol=1e-7)
