@@ -213,6 +213,8 @@ def build(quick: bool, *, previous: Path | None = None) -> str:
     lines += (
         mpc if mpc is not None else ["Not run: benchmarks/mpc.py (issue 6) does not exist yet."]
     )
+    tuning = _external_section("tuning", quick)
+    lines += ["", "## PID tuning", "", *(tuning or ["Not run: benchmarks/tuning.py is missing."])]
     lines += ["", f"Total benchmark time: {time.perf_counter() - started:.0f} s.", ""]
     return "\n".join(lines)
 

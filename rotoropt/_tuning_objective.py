@@ -24,7 +24,6 @@ plant parameter vectors (robust tuning), evaluates them all in one call.
 from __future__ import annotations
 
 import math
-import os
 import time as _time
 from dataclasses import dataclass, field
 
@@ -45,13 +44,9 @@ __all__ = ["Scenario", "TuningObjective", "build_objective", "default_scenarios"
 _EPS = 1e-3
 _RHO = 50.0
 _HEADROOM = 0.02
-# -O1: the libraries are large (the unrolled loop and its reverse sweep); -O3 compiles
-# several times longer for a few per cent of run time (measured, docs/tuning.md).
-_FLAGS = tuple(os.environ.get("ROTOROPT_TUNING_CFLAGS", "-O1").split()) + (
-    "-ffp-contract=off",
-    "-shared",
-    "-fPIC",
-)
+# -O1 keeps the cold compile of the large libraries (the unrolled loop and its reverse
+# sweep) short: ~18 s for the 5 s scenarios, docs/tuning.md.
+_FLAGS = ("-O1", "-ffp-contract=off", "-shared", "-fPIC")
 
 
 @dataclass(frozen=True)
