@@ -304,9 +304,9 @@ def tune_pid(
     max_iter, multi_start, seed
         ipopt iterations per start, number of starts, seed of the extra starts.
     compile : bool
-        Compile the closed-loop period and its derivatives with the C compiler (CasADi JIT,
-        a few seconds); each gradient is then several times faster than on the SX virtual
-        machine.
+        Compile the scenario cost and its reverse-mode gradient to C once
+        (:func:`rotoropt._codegen.compile_function`, ~20 s, cached on disk by the code's
+        hash, so later runs only load them); otherwise the CasADi virtual machines run them.
     solver_options : dict, optional
         Extra ipopt options (``"ipopt.<name>"`` keys) over those of :func:`minimise`.
     progress : callable, optional
