@@ -26,6 +26,8 @@ from ._model import Model
 from ._motor import steady_state_speed
 from ._pid import (
     INTERNAL_NAMES,
+    InnerOutput,
+    OuterOutput,
     controller_state_size,
     inner_update,
     outer_update,
@@ -154,7 +156,7 @@ class ClosedLoop:
         return explicit_rk_step(f, self.dt, self.tableau)
 
     @cached_property
-    def _motor_inverse(self) -> ca.Function:
+    def motor_inverse(self) -> ca.Function:
         """``(omega[n], p) -> (v_hold[n], dv/domega[n], omega_max[n])`` from the model."""
         sym, n, model = self.model.symbol, self.model.n_rotors, self.model
         omega = sym.sym("omega", n)
@@ -177,22 +179,51 @@ class ClosedLoop:
     def _physics_step(self, x, omega_cmd, motor_gain, wind, p, pc):
         """One physics step under a held speed command; returns (x_next, log pieces)."""
         if self.motors:
-            hold, slope, _ = self._motor_inverse(omega_cmd, pc)
+            hold, slope, _ = self.motor_inverse(omega_cmd, pc)
             v_max = self.model.parameters.unpack(p).v_max
             volts = speed_loop_voltage(omega_cmd, x[12:], motor_gain, hold, slope, v_max)
             x_motor = x
             x_next = self._rk(x, volts, wind, p)
         else:
-            volts = self._motor_inverse(omega_cmd, p)[0]
+            volts = self.motor_inverse(omega_cmd, p)[0]
             x_motor = ca.vertcat(x, omega_cmd)
             x_next = self._rk(x, omega_cmd, wind, p)
         current, power = self.model.electrical_param(x_motor, volts, p)
         return x_next, volts, current, power
 
-    def _bounds(self, gains, pc):
-        _, _, omega_max = self._motor_inverse(ca.DM.ones(self.model.n_rotors), pc)
+    def rotor_bounds(self, gains, pc):
+        """Bounds ``(lower, upper)`` (n,) on ``Omega^2`` that the allocation keeps: idle and
+        the steady speed at ``v_max`` of the controller's model ``pc``."""
+        _, _, omega_max = self.motor_inverse(ca.DM.ones(self.model.n_rotors), pc)
         idle = gains[GAIN_NAMES.index("idle")]
         return (idle * omega_max) ** 2, omega_max**2
+
+    def outer(self, measured, ref, gains, pc, xc) -> OuterOutput:
+        """The outer (position/velocity) update at this loop's rate, for the controller's
+        model ``pc``; expressions in, expressions out."""
+        gravity = self.model.parameters.unpack(pc).gravity
+        return outer_update(
+            measured, ref, gains, gravity, xc, self.model.n_rotors, self.period_time
+        )
+
+    def inner(self, measured, xc, gains, pc, health) -> InnerOutput:
+        """One inner (attitude/rate/allocation) update at this loop's inner rate, for the
+        controller's model ``pc``."""
+        ctrl = self.model.parameters.unpack(pc)
+        lower, upper = self.rotor_bounds(gains, pc)
+        return inner_update(
+            measured,
+            gains,
+            xc,
+            self.model.allocation_param(pc),
+            health,
+            ctrl.mass,
+            ctrl.gravity,
+            ctrl.inertia,
+            lower,
+            upper,
+            self.steps_per_inner * self.dt,
+        )
 
     # ------------------------------------------------------------ Functions
     @cached_property
@@ -205,7 +236,7 @@ class ClosedLoop:
         ``health`` (n,), ``noise`` (12 inner_per_outer,) stacked per inner update;
         ``log`` (log_rows, steps), one column per physics step.
         """
-        sym, s, model = self.model.symbol, self.sizes, self.model
+        sym, s = self.model.symbol, self.sizes
         x_in = sym.sym("x", s.nx)
         xc = sym.sym("xc", s.nc)
         totals = sym.sym("totals", 2)
@@ -216,33 +247,15 @@ class ClosedLoop:
         wind = sym.sym("wind", 3 * self.steps)
         health = sym.sym("health", s.n_rotors)
         noise = sym.sym("noise", 12 * self.inner_per_outer)
-        ctrl = model.parameters.unpack(pc)
-        allocation = model.allocation_param(pc)
-        lower, upper = self._bounds(gains, pc)
         motor_gain = gains[GAIN_NAMES.index("motor_p")]
-        t_inner = self.steps_per_inner * self.dt
 
         x = x_in
-        outer = outer_update(
-            x[:12] + noise[:12], ref, gains, ctrl.gravity, xc, s.n_rotors, self.period_time
-        )
+        outer = self.outer(x[:12] + noise[:12], ref, gains, pc, xc)
         xc_k, energy, sat_time = outer.state, totals[0], totals[1]
         columns = []
         for j in range(self.inner_per_outer):
             measured = x[:12] + noise[12 * j : 12 * (j + 1)]
-            inner = inner_update(
-                measured,
-                gains,
-                xc_k,
-                allocation,
-                health,
-                ctrl.mass,
-                ctrl.gravity,
-                ctrl.inertia,
-                lower,
-                upper,
-                t_inner,
-            )
+            inner = self.inner(measured, xc_k, gains, pc, health)
             xc_k = inner.state
             internals = ca.vertcat(
                 outer.velocity_ref,

@@ -19,7 +19,7 @@ from ._fly import initial_controller_state, initial_state
 from ._gains import GAIN_NAMES, PidGains, gain_layout
 from ._integrators import explicit_rk_step
 from ._model import Model
-from ._pid import CONTROLLER_STATE, INTERNAL_NAMES, inner_update, outer_update, speed_loop_voltage
+from ._pid import CONTROLLER_STATE, INTERNAL_NAMES, speed_loop_voltage
 from ._references import REFERENCE_FIELDS
 from ._rigid_body import STATE_NAMES, STATE_UNITS
 
@@ -271,7 +271,7 @@ def controller_functions(model: Model, gains: PidGains, motors: bool, dt: float)
     g = ca.SX.sym("gains", len(GAIN_NAMES))
     health = ca.SX.sym("health", n)
 
-    outer = outer_update(y, ref, g, ctrl.gravity, xc, n, loop.period_time)
+    outer = loop.outer(y, ref, g, pc, xc)
     outer_fun = ca.Function(
         "controller_outer",
         [y, xc, ref, g],
@@ -280,20 +280,7 @@ def controller_functions(model: Model, gains: PidGains, motors: bool, dt: float)
         ["xc_next", "velocity_ref", "acceleration_ref"],
         {"cse": True},
     )
-    lower, upper = loop._bounds(g, pc)
-    inner = inner_update(
-        y,
-        g,
-        xc,
-        model.allocation_param(pc),
-        health,
-        ctrl.mass,
-        ctrl.gravity,
-        ctrl.inertia,
-        lower,
-        upper,
-        loop.steps_per_inner * loop.dt,
-    )
+    inner = loop.inner(y, xc, g, pc, health)
     internals = ca.vertcat(
         inner.attitude_ref,
         inner.rate_ref,
@@ -362,7 +349,7 @@ def controller_functions(model: Model, gains: PidGains, motors: bool, dt: float)
     if motors:
         omega_cmd = ca.SX.sym("omega_cmd", n)
         omega = ca.SX.sym("omega", n)
-        hold, slope, _ = loop._motor_inverse(omega_cmd, pc)
+        hold, slope, _ = loop.motor_inverse(omega_cmd, pc)
         motor_p = g[GAIN_NAMES.index("motor_p")]
         volts = speed_loop_voltage(omega_cmd, omega, motor_p, hold, slope, ctrl.v_max)
         speed_fun = ca.Function(

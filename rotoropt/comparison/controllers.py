@@ -26,11 +26,11 @@ import casadi as ca
 import numpy as np
 
 import rotoropt
+from rotoropt._closed_loop import ClosedLoop
 from rotoropt._codegen import compile_function
 from rotoropt._fly import initial_controller_state, loop_for
-from rotoropt._gains import GAIN_NAMES
 from rotoropt._mpc_common import BufferedFunction
-from rotoropt._pid import controller_state_size, inner_update, outer_update
+from rotoropt._pid import controller_state_size
 
 __all__ = [
     "CONTROLLERS",
@@ -145,35 +145,19 @@ def pid_period_function(model: rotoropt.Model, gains: rotoropt.PidGains) -> ca.F
     with ``m = inner_rate / outer_rate`` inner updates, each with its own measurement.
     """
     n = model.n_rotors
-    m = int(round(gains.inner_rate / gains.outer_rate))
-    outer_period, inner_period = 1.0 / gains.outer_rate, 1.0 / gains.inner_rate
+    # The controller pieces of the closed loop itself (dt only sets the inner period here).
+    loop = ClosedLoop.for_gains(model, gains, dt=1.0 / gains.inner_rate, log=False)
+    m = loop.inner_per_outer
     measured = ca.SX.sym("measured", 12 * m)
     xc = ca.SX.sym("xc", controller_state_size(n))
     ref = ca.SX.sym("ref", 11)
     g = ca.SX.sym("gains", len(gains.values))
     pc = ca.SX.sym("p_ctrl", len(model.parameters.names))
     health = ca.SX.sym("health", n)
-    ctrl = model.parameters.unpack(pc)
-    allocation = model.allocation_param(pc)
-    # Rotor bounds of the allocation at the nominal parameters, as in the closed loop.
-    upper = ca.DM(model.omega_max**2)
-    lower = (g[GAIN_NAMES.index("idle")] ** 2) * upper
-    state = outer_update(measured[:12], ref, g, ctrl.gravity, xc, n, outer_period).state
+    state = loop.outer(measured[:12], ref, g, pc, xc).state
     commands = []
     for j in range(m):
-        inner = inner_update(
-            measured[12 * j : 12 * (j + 1)],
-            g,
-            state,
-            allocation,
-            health,
-            ctrl.mass,
-            ctrl.gravity,
-            ctrl.inertia,
-            lower,
-            upper,
-            inner_period,
-        )
+        inner = loop.inner(measured[12 * j : 12 * (j + 1)], state, g, pc, health)
         state = inner.state
         commands.append(inner.omega_cmd)
     return ca.Function(
