@@ -25,13 +25,12 @@ from ._frames import rotation_inertial_from_body
 from ._gains import PidGains, default_gains
 from ._model import Model
 from ._pid import INTERNAL_NAMES, state_slices
-from ._simulate import GIMBAL_MARGIN, check_attitude
+from ._simulate import check_attitude, first_bad_row
 from ._vehicle import Vehicle
 
 __all__ = ["Controller", "fly", "resolve_model"]
 
 _CHUNK_SECONDS = 1.0
-_LIMITS = {"position": 1e5, "velocity": 1e3, "rates": 1e3}
 
 
 @runtime_checkable
@@ -154,24 +153,6 @@ def initial_controller_state(loop: ClosedLoop, x: np.ndarray, reference_row, hov
     xc[sl["acc_ff_prev"]] = reference_row[6:9]  # no jerk spike at the first update
     xc[sl["omega_cmd"]] = hover
     return xc
-
-
-def first_bad(states: np.ndarray) -> tuple[int, str] | None:
-    """Index and kind of the first non-finite, gimbal-locked or runaway row of (N, nx)."""
-    finite = np.all(np.isfinite(states), axis=1)
-    with np.errstate(invalid="ignore"):
-        locked = np.abs(states[:, 7]) >= math.pi / 2 - GIMBAL_MARGIN
-        runaway = (
-            (np.max(np.abs(states[:, 0:3]), axis=1) > _LIMITS["position"])
-            | (np.max(np.abs(states[:, 3:6]), axis=1) > _LIMITS["velocity"])
-            | (np.max(np.abs(states[:, 9:12]), axis=1) > _LIMITS["rates"])
-        )
-    bad = ~finite | locked | runaway
-    if not bad.any():
-        return None
-    k = int(np.argmax(bad))
-    kind = "non-finite state" if not finite[k] else ("gimbal lock" if locked[k] else "divergence")
-    return k, kind
 
 
 def raise_diverged(name: str, time: np.ndarray, states: np.ndarray, k: int, kind: str):
@@ -315,7 +296,7 @@ def _fly_pid(model, reference, gains, disturbances, duration, dt, motors, x0, co
         )
         log = np.asarray(out[3], dtype=float)
         logs.append(log)
-        bad = first_bad(log[: loop.sizes.nx].T)
+        bad = first_bad_row(log[: loop.sizes.nx].T)
         if bad is not None:
             states = np.vstack([x, log[: loop.sizes.nx].T])
             offset = start * k_steps

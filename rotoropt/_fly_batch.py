@@ -70,7 +70,6 @@ def fly_batch(
         When a flight diverges; the message names the flight, the time and the state.
     """
     from ._fly import (
-        first_bad,
         initial_controller_state,
         initial_state,
         loop_for,
@@ -80,6 +79,7 @@ def fly_batch(
         sample_inputs,
         start_row,
     )
+    from ._simulate import first_bad_row
 
     if not (duration > 0 and math.isfinite(duration)):
         raise ValueError(f"duration = {duration!r}: must be a positive time in seconds")
@@ -185,7 +185,7 @@ def fly_batch(
         )
         xs, xcs, tots = (_split(out[k], count, n_per) for k in range(3))
         for b in range(count):
-            bad = first_bad(xs[:, b, :].T)
+            bad = first_bad_row(xs[:, b, :].T)
             if bad is not None:
                 history = np.vstack([x_now[:, b], xs[:, b, :].T])
                 t = (start + np.arange(n_per + 1)) * loop.period_time

@@ -21,7 +21,6 @@ def fly_python(
     from ._fly import (
         build_result,
         controller_info,
-        first_bad,
         initial_state,
         loop_for,
         raise_diverged,
@@ -29,6 +28,7 @@ def fly_python(
         sample_inputs,
         start_row,
     )
+    from ._simulate import first_bad_row
 
     rate = float(getattr(controller, "rate", 0.0))
     if not (rate > 0 and np.isfinite(rate)):
@@ -69,12 +69,12 @@ def fly_python(
         logs.append(log)
         if not (np.all(np.isfinite(x)) and abs(x[7]) < 1.5):
             states = np.vstack([x_start, np.hstack(logs)[: loop.sizes.nx].T])
-            bad = first_bad(states)
+            bad = first_bad_row(states)
             if bad is not None:
                 raise_diverged(model.vehicle.name, time, states, bad[0], bad[1])
     log = np.hstack(logs).T
     states = np.vstack([x_start, log[:, : loop.sizes.nx]])
-    bad = first_bad(states)
+    bad = first_bad_row(states)
     if bad is not None:
         raise_diverged(model.vehicle.name, time, states, bad[0], bad[1])
     return build_result(

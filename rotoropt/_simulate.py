@@ -14,7 +14,14 @@ from ._integrators import RK4, ButcherTableau, explicit_rk_step
 from ._model import Model
 from ._vehicle import Vehicle
 
-__all__ = ["GIMBAL_MARGIN", "SimulationResult", "check_attitude", "simulate"]
+__all__ = [
+    "GIMBAL_MARGIN",
+    "RUNAWAY_LIMITS",
+    "SimulationResult",
+    "check_attitude",
+    "first_bad_row",
+    "simulate",
+]
 
 GIMBAL_MARGIN = math.radians(0.5)
 """How close to ``|theta| = pi/2`` (rad) a run may come before it is stopped."""
@@ -62,14 +69,30 @@ def check_attitude(theta: float, *, what: str = "the attitude") -> None:
         )
 
 
-def _first_bad_step(states: np.ndarray) -> tuple[int, str] | None:
+RUNAWAY_LIMITS = {"position": 1e5, "velocity": 1e3, "rates": 1e3}
+"""Beyond these magnitudes (m, m/s, rad/s) a run has diverged, even while still finite."""
+
+
+def first_bad_row(states: np.ndarray) -> tuple[int, str] | None:
+    """Index and kind of the first non-finite, gimbal-locked or runaway row of (N, >= 12).
+
+    The kind is ``"non-finite state"``, ``"gimbal lock"`` or ``"divergence"``; ``None``
+    when every row is good.
+    """
     finite = np.all(np.isfinite(states), axis=1)
-    locked = np.abs(states[:, 7]) >= math.pi / 2 - GIMBAL_MARGIN
-    bad = ~finite | locked
+    with np.errstate(invalid="ignore"):
+        locked = np.abs(states[:, 7]) >= math.pi / 2 - GIMBAL_MARGIN
+        runaway = (
+            (np.max(np.abs(states[:, 0:3]), axis=1) > RUNAWAY_LIMITS["position"])
+            | (np.max(np.abs(states[:, 3:6]), axis=1) > RUNAWAY_LIMITS["velocity"])
+            | (np.max(np.abs(states[:, 9:12]), axis=1) > RUNAWAY_LIMITS["rates"])
+        )
+    bad = ~finite | locked | runaway
     if not bad.any():
         return None
     k = int(np.argmax(bad))
-    return k, ("non-finite" if not finite[k] else "gimbal lock")
+    kind = "non-finite state" if not finite[k] else ("gimbal lock" if locked[k] else "divergence")
+    return k, kind
 
 
 def _evaluation_failure(model: Model, error: RuntimeError) -> str:
@@ -153,15 +176,15 @@ def simulate(
     except RuntimeError as error:
         raise SimulationError(_evaluation_failure(model, error)) from error
     states = np.vstack([x0, trajectory])
-    bad = _first_bad_step(states)
+    bad = first_bad_row(states)
     if bad is not None:
         k, kind = bad
         last = states[max(k - 1, 0)]
-        detail = (
-            f"pitch theta = {math.degrees(states[k, 7]):.2f} deg"
-            if kind == "gimbal lock"
-            else "the state is no longer finite"
-        )
+        detail = {
+            "gimbal lock": f"pitch theta = {math.degrees(states[k, 7]):.2f} deg",
+            "non-finite state": "the state is no longer finite",
+            "divergence": f"the state ran away: {np.array2string(states[k], precision=4)}",
+        }[kind]
         raise SimulationError(
             f"simulation stopped at t = {time[k]:.4g} s ({kind}): {detail}; last good state "
             f"{np.array2string(last, precision=4)}",
