@@ -73,7 +73,8 @@ def tune_derivative_free(
 
     Parameters
     ----------
-    problem : the ``_Problem`` of :func:`rotoropt._tuning.tuning_problem`
+    problem : Problem
+        The problem of :func:`rotoropt._tuning.tuning_problem`.
     initial : PidGains
         Start (Nelder-Mead's first vertex; one member of the initial population of
         differential evolution); also fixes the loop rates of the result.

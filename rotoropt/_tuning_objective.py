@@ -1,13 +1,16 @@
 """The tuning objective: scenarios flown on the nonlinear closed loop, as a Function of the gains.
 
-Every scenario starts in hover and runs ``N`` outer periods of the PID closed loop
+Every scenario (:mod:`rotoropt._tuning_scenarios`) starts in hover at the start of its
+reference, like :func:`rotoropt.fly`, and runs ``N`` outer periods of the PID closed loop
 (:class:`rotoropt._closed_loop.ClosedLoop.period`) iterated with ``mapaccum``. A wrapper
 around one period accumulates, at every physics step ``t_k`` (step ``dt``):
 
-* tracking error ``e_k``: the position error over the step size (or, for a gust, over
-  1 m) plus the wrapped yaw error over the yaw step (over 1 rad when the yaw is held);
-  ``ITAE = sum t_k sqrt(e_k^2 + eps^2) dt`` (``eps`` = 1e-3 smooths ``|e|`` at 0 so the
-  gradient exists) or ``ISE = sum e_k^2 dt``, both divided by the scenario duration;
+* tracking error ``e_k``: the position error over the scenario's error scale (the step
+  size, 1 m for a gust, 2 cm or 0.25 m for the circles) plus the wrapped yaw error over the yaw
+  step (over 1 rad when the yaw is held), counted from the scenario's ``track_after``
+  time ``t_0`` on: ``ITAE = sum (t_k - t_0) sqrt(e_k^2 + eps^2) dt`` (``eps`` = 1e-3
+  smooths ``|e|`` at 0 so the gradient exists) or ``ISE = sum e_k^2 dt``, both divided
+  by the scenario duration;
 * effort: ``sum ((Omega_k - Omega_hover) / Omega_max)^2 dt`` over the duration;
 * smoothness: ``sum ((Omega_cmd_k - Omega_cmd_{k-1}) / Omega_max)^2`` over the steps;
 * saturation and tilt: the rotor-speed commands are clipped by the allocation to
@@ -18,12 +21,12 @@ around one period accumulates, at every physics step ``t_k`` (step ``dt``):
   largest excess, one constraint per scenario and plant that must stay ``<= 0``.
 
 Scenarios share one length so that one unrolled Function, mapped over scenarios and
-plant parameter vectors (robust tuning), evaluates them all in one call.
+plant parameter vectors (robust tuning, a scenario's own mismatch), evaluates them all in
+one call; a scenario's initial states, reference, wind and plant are inputs of that call.
 """
 
 from __future__ import annotations
 
-import math
 import time as _time
 from dataclasses import dataclass, field
 
@@ -33,13 +36,14 @@ import numpy as np
 from ._allocation import hover_rotor_speeds
 from ._closed_loop import ClosedLoop
 from ._codegen import compile_function, compiler
-from ._disturbances import Disturbances, Gust, Mismatch
+from ._fly import initial_controller_state, initial_state, start_row
 from ._gains import GAIN_NAMES, PidGains
 from ._model import Model
 from ._pid import state_slices
-from ._references import step
+from ._tuning_scenarios import Scenario, default_scenarios, dispersions, plant_factors
 
 __all__ = ["Scenario", "TuningObjective", "build_objective", "default_scenarios", "dispersions"]
+# Scenario, default_scenarios and dispersions live in _tuning_scenarios (re-exported).
 
 _EPS = 1e-3
 _RHO = 50.0
@@ -49,62 +53,15 @@ _HEADROOM = 0.02
 _FLAGS = ("-O1", "-ffp-contract=off", "-shared", "-fPIC")
 
 
-@dataclass(frozen=True)
-class Scenario:
-    """One scenario of the objective: a step from hover and/or a gust, with a weight."""
-
-    name: str
-    target: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    """Position set point (NED, m) from hover at the origin."""
-    yaw: float = 0.0
-    """Yaw set point (rad) from yaw 0."""
-    gust: Gust | None = None
-    weight: float = 1.0
-
-    @property
-    def error_scale(self) -> float:
-        """Position error normalisation (m): the step length, 1 m without a step."""
-        return max(float(np.linalg.norm(self.target)), 1.0) if any(self.target) else 1.0
-
-    @property
-    def yaw_scale(self) -> float:
-        return max(abs(self.yaw), 1.0) if self.yaw else 1.0
-
-
-def default_scenarios() -> tuple[Scenario, ...]:
-    """Steps of 1 m north, east and up, a 90 deg yaw step, a 3 m/s east gust in hover."""
-    return (
-        Scenario("step north", target=(1.0, 0.0, 0.0)),
-        Scenario("step east", target=(0.0, 1.0, 0.0)),
-        Scenario("step up", target=(0.0, 0.0, -1.0)),
-        Scenario("yaw step", yaw=math.pi / 2),
-        Scenario("gust", gust=Gust((2.0, 3.0, 0.0), start=0.5, duration=1.0), weight=2.0),
-    )
-
-
-def dispersions(model: Model) -> np.ndarray:
-    """Plant parameter vectors (n_p, 4): nominal; mass and inertia +20 %; -20 %; kT -10 %."""
-    layout = model.parameters
-    t = np.zeros(1)
-    cases = (
-        Mismatch(),
-        Mismatch(mass_scale=1.2, inertia_scale=1.2),
-        Mismatch(mass_scale=0.8, inertia_scale=0.8),
-        Mismatch(k_thrust_scale=0.9),
-    )
-    return np.column_stack(
-        [Disturbances(mismatch=m).sample(t, layout).parameters[0] for m in cases]
-    )
-
-
-def _initial_state(loop: ClosedLoop, hover: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    n = loop.model.n_rotors
-    x0 = np.zeros(loop.sizes.nx)
-    if loop.motors:
-        x0[12:] = hover
-    xc0 = np.zeros(loop.sizes.nc)
-    xc0[state_slices(n)["omega_cmd"]] = hover
-    return x0, xc0
+def _initial_states(
+    loop: ClosedLoop, scenario: Scenario, hover: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Plant and controller state: hover at the reference's start, as :func:`rotoropt.fly`
+    starts (the previous acceleration feed-forward is the reference's at t = 0)."""
+    path = scenario.path()
+    row = start_row(path, np.asarray(path.sample(np.zeros(1)).as_array(), float)[0])
+    x0 = initial_state(loop.model, None, row, loop.motors)
+    return x0, initial_controller_state(loop, x0, row, hover)
 
 
 def _period_cost(loop: ClosedLoop, objective: str) -> ca.Function:
@@ -120,7 +77,7 @@ def _period_cost(loop: ClosedLoop, objective: str) -> ca.Function:
     ins = [sym.sym(period.name_in(k), period.sparsity_in(k)) for k in range(period.n_in())]
     x, xc, totals, ref, gains, p, pc, wind, health, noise = ins
     acc = sym.sym("acc", 5)  # tracking, effort, smoothness, KS sum, time
-    scale = sym.sym("scale", 2)  # position and yaw error normalisation
+    scale = sym.sym("scale", 3)  # position and yaw error normalisation, tracking start (s)
     omega_max = sym.sym("omega_max", s.n_rotors)
     hover = sym.sym("hover", s.n_rotors)
     x_next, xc_next, totals_next, log = period(*ins)
@@ -137,13 +94,21 @@ def _period_cost(loop: ClosedLoop, objective: str) -> ca.Function:
     for k in range(loop.steps):
         t = t + loop.dt
         column = state[:, k]
-        position_error = ca.sumsqr(column[0:3] - ref[0:3]) / scale[0] ** 2
-        yaw_error = ca.atan2(ca.sin(ref[9] - column[8]), ca.cos(ref[9] - column[8]))
+        # The reference row is the one at the period's start; within the period the
+        # reference moves on with its velocity and acceleration (and yaw rate), so a moving
+        # reference is not charged its own motion (exact for steps, O(jerk tau^3) else).
+        tau = (k + 1) * loop.dt
+        target = ref[0:3] + tau * ref[3:6] + 0.5 * tau**2 * ref[6:9]
+        position_error = ca.sumsqr(column[0:3] - target) / scale[0] ** 2
+        yaw_target = ref[9] + tau * ref[10]
+        yaw_error = ca.atan2(ca.sin(yaw_target - column[8]), ca.cos(yaw_target - column[8]))
         e2 = position_error + (yaw_error / scale[1]) ** 2
+        counted = t - scale[2] > -1e-9 * loop.dt  # 0 before the tracking start
         if objective == "itae":
-            tracking = tracking + t * ca.sqrt(e2 + _EPS**2) * loop.dt
+            weight = ca.fmax(t - scale[2], 0)
+            tracking = tracking + counted * weight * ca.sqrt(e2 + _EPS**2) * loop.dt
         else:
-            tracking = tracking + e2 * loop.dt
+            tracking = tracking + counted * e2 * loop.dt
         effort = effort + ca.sumsqr(speed[:, k] - hover_fraction) * loop.dt
         smooth = smooth + ca.sumsqr(command[:, k] - previous)
         previous = command[:, k]
@@ -271,28 +236,28 @@ def build_objective(
         )
     hover = hover_rotor_speeds(model)
     omega_max = np.asarray(model.omega_max, float).ravel()
-    x0, xc0 = _initial_state(loop, hover)
     n = model.n_rotors
     steps = loop.steps
-    time = (np.arange(periods * steps) + 1) * loop.dt
+    # The wind acts over each physics step from its start (as rotoropt.fly samples it).
+    time = np.arange(periods * steps) * loop.dt
     period_start = np.arange(periods) * loop.period_time
-    refs, winds, scales = [], [], []
+    refs, winds, scales, starts, factors = [], [], [], [], []
     for sc in scenarios:
-        ref = step(sc.target, yaw=sc.yaw, start_yaw=0.0).sample(period_start).as_array()
-        refs.append(ref.T)
-        wind = sc.gust.wind(time) if sc.gust is not None else np.zeros((time.size, 3))
-        winds.append(wind.reshape(periods, 3 * steps).T)
-        scales.append([sc.error_scale, sc.yaw_scale])
+        refs.append(np.asarray(sc.path().sample(period_start).as_array(), float).T)
+        winds.append(sc.wind_at(time).reshape(periods, 3 * steps).T)
+        scales.append([sc.error_scale, sc.yaw_scale, sc.track_after])
+        starts.append(_initial_states(loop, sc, hover))
+        factors.append(plant_factors(model, sc))
     roll = _period_cost(loop, objective).mapaccum("unrolled", periods, 4)
 
     g = ca.MX.sym("gains", len(GAIN_NAMES))
     p = ca.MX.sym("p", nominal.size)
     pc = ca.MX.sym("p_ctrl", nominal.size)
-    x_start = ca.MX.sym("x0", x0.size)
-    xc_start = ca.MX.sym("xc0", xc0.size)
+    x_start = ca.MX.sym("x0", loop.sizes.nx)
+    xc_start = ca.MX.sym("xc0", loop.sizes.nc)
     ref = ca.MX.sym("ref", 11, periods)
     wind = ca.MX.sym("wind", 3 * steps, periods)
-    scale = ca.MX.sym("scale", 2)
+    scale = ca.MX.sym("scale", 3)
     w_max = ca.MX.sym("omega_max", n)
     w_hover = ca.MX.sym("hover", n)
     out = roll(
@@ -319,25 +284,32 @@ def build_objective(
     )
     m = len(scenarios) * plants.shape[1]
     mapped = one.map(m, parallel)
-    all_ref = np.hstack([r for r in refs for _ in range(plants.shape[1])])
-    all_wind = np.hstack([w for w in winds for _ in range(plants.shape[1])])
-    all_scale = np.column_stack([s for s in scales for _ in range(plants.shape[1])])
-    all_p = np.tile(plants, (1, len(scenarios)))
-    weights = np.repeat([sc.weight for sc in scenarios], plants.shape[1]) / plants.shape[1]
-    data = (all_p, nominal, x0, xc0, all_ref, all_wind, all_scale, omega_max, hover, weights)
+    k_plants = plants.shape[1]
+    all_ref = np.hstack([r for r in refs for _ in range(k_plants)])
+    all_wind = np.hstack([w for w in winds for _ in range(k_plants)])
+    all_scale = np.column_stack([s for s in scales for _ in range(k_plants)])
+    all_x0 = np.column_stack([x for x, _ in starts for _ in range(k_plants)])
+    all_xc0 = np.column_stack([xc for _, xc in starts for _ in range(k_plants)])
+    # A scenario's mismatch (and drag switch) scales every plant of the dispersion set.
+    all_p = np.hstack([plants * f[:, None] for f in factors])
+    weights = np.repeat([sc.weight for sc in scenarios], k_plants) / k_plants
+    data = (all_p, nominal, all_x0, all_xc0, all_ref, all_wind, all_scale, omega_max, hover)
+    data = data + (weights,)
 
     # The generic Functions: scenario data as inputs.
     d_p = ca.MX.sym("plants", *all_p.shape)
     d_ref = ca.MX.sym("refs", *all_ref.shape)
     d_wind = ca.MX.sym("winds", *all_wind.shape)
     d_scale = ca.MX.sym("scales", *all_scale.shape)
+    d_x0 = ca.MX.sym("x0s", *all_x0.shape)
+    d_xc0 = ca.MX.sym("xc0s", *all_xc0.shape)
     d_w = ca.MX.sym("weights", m)
     term_weights = ca.MX.sym("term_weights", 3)
-    res = mapped(g, d_p, pc, x_start, xc_start, d_ref, d_wind, d_scale, w_max, w_hover)
+    res = mapped(g, d_p, pc, d_x0, d_xc0, d_ref, d_wind, d_scale, w_max, w_hover)
     sums = res[0:3, :] @ d_w
     j = ca.dot(sums, term_weights)
     headroom = ca.logsumexp(res[3, :].T * _RHO) / _RHO
-    inputs = [g, term_weights, d_p, pc, x_start, xc_start, d_ref, d_wind, d_scale, w_max]
+    inputs = [g, term_weights, d_p, pc, d_x0, d_xc0, d_ref, d_wind, d_scale, w_max]
     inputs += [w_hover, d_w]
     names = ["gains", "term_weights", "plants", "p_ctrl", "x0", "xc0", "refs", "winds"]
     names += ["scales", "omega_max", "hover", "weights"]
@@ -367,8 +339,8 @@ def build_objective(
         g,
         ca.DM(all_p),
         ca.DM(nominal),
-        ca.DM(x0),
-        ca.DM(xc0),
+        ca.DM(all_x0),
+        ca.DM(all_xc0),
         ca.DM(all_ref),
         ca.DM(all_wind),
         ca.DM(all_scale),
@@ -376,9 +348,7 @@ def build_objective(
         ca.DM(hover),
     )
     terms = results[0:3, :] @ ca.DM(weights)
-    labels = tuple(
-        f"headroom {sc.name} (plant {j})" for sc in scenarios for j in range(plants.shape[1])
-    )
+    labels = tuple(f"headroom {sc.name} (plant {j})" for sc in scenarios for j in range(k_plants))
     return TuningObjective(
         terms=ca.Function("terms", [g], [terms], ["gains"], ["terms"]),
         excess=ca.Function("excess", [g], [results[3, :].T], ["gains"], ["excess"]),

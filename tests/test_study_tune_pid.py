@@ -25,4 +25,13 @@ def test_study_short_setting(tmp_path, capsys):
     assert gains["rate_p_roll"] == row["result"]["gains"]["rate_p_roll"]
     for kind in ("steps", "bode"):
         assert (tmp_path / "figures" / f"tune_crazyflie_{kind}.png").stat().st_size > 1000
-    assert "| crazyflie | tuned |" in (tmp_path / "tune_pid.md").read_text()
+    text = (tmp_path / "tune_pid.md").read_text()
+    assert "| crazyflie | tuned |" in text
+    # Off-objective flights (circle without drag, 2 m step, mass error, fast circle).
+    assert [c["check"] for c in row["checks"]][:3] == [
+        "circle 0.2 Hz, no drag",
+        "2 m step",
+        "circle, mass +20 %",
+    ]
+    assert all(c[w]["rmse_mm"] > 0 for c in row["checks"] for w in ("default", "tuned"))
+    assert "| crazyflie | 2 m step |" in text
