@@ -1,35 +1,36 @@
-"""Linear MPC on the hover linearisation, a condensed QP solved with OSQP.
+r"""Linear MPC on the hover linearisation, a condensed QP solved with OSQP.
 
 Formulation (heading coordinates, see :mod:`rotoropt._mpc_common`): the state is
-the 12-vector relative to the vehicle's own position and yaw, the inputs are the
-relative rotor speed-squared deviations ``s`` (thrust and moments are linear in
-them). With ``x_{k+1} = A x_k + B s_k + E d`` (``d`` a constant acceleration
-disturbance, estimated online) the states are eliminated (condensing):
-``X = Phi x_0 + Gamma S + Psi d``, so the QP has only the ``n N`` inputs and one
-slack per soft state limit and step as variables:
+the 12-vector relative to the vehicle's own position and yaw, extended (with
+``actuator_lag``, the default) by the rotor states ``s``, the relative rotor
+speed-squared deviations, which follow the commands ``s_c`` (the inputs) through
+``fly``'s closed speed loop, a first-order lag (:mod:`rotoropt._mpc_actuator`).
+Thrust and moments are linear in ``s``. With ``x_{k+1} = A x_k + B s_c,k + E d``
+(``d`` a constant acceleration disturbance, estimated online) the states are
+eliminated (condensing): ``X = Phi x_0 + Gamma S + Psi d``, so the QP has only the
+``n N`` commands and one slack per soft state limit and step as variables:
 
 .. math::
 
-    \\min_{S, \\sigma} \\sum_{k=1}^{N} \\|x_k - r_k\\|^2_{Q_k}
-        + \\sum_{k=0}^{N-1} \\|s_k - s^{ref}_k\\|^2_R + \\rho \\|\\sigma\\|^2
-    \\quad \\text{s.t.} \\quad s_{min} \\le s_k \\le s_{max},
-    \\quad |c_j x_k - \\sigma_{jk}| \\le \\bar c_j
+    \min_{S, \sigma \ge 0} \sum_{k=1}^{N} \|x_k - r_k\|^2_{Q_k}
+        + \sum_{k=0}^{N-1} \|s_{c,k} - s^{ref}_k\|^2_R
+        + \tfrac{\rho_2}{2} \|\sigma\|^2 + \rho_1 \mathbf{1}^T\sigma
+    \quad \text{s.t.} \quad s_{min} \le s_{c,k} \le s_{max},
+    \quad |c_j x_k| \le \bar c_j (1 + \sigma_k),
+    \quad v_{min} \le a_c s_{c,k} + a_s s_k \le v_{max}
 
-with ``Q_N`` the discrete Riccati solution (so the unconstrained MPC is the LQR)
-and soft limits on roll, pitch and the body speeds. The Hessian and the
-constraint matrix are built once; each step only updates ``q``, ``l`` and ``u``.
-
-Offset-free: the disturbance ``d`` (body and angular accelerations) is estimated
-from the one-step prediction error with a first-order filter, enters the
-prediction and shifts the state and input references to the equilibrium that
-cancels it, so a constant wind or a mass error leaves no steady-state offset.
+with ``Q_N`` the discrete Riccati solution (so the unconstrained MPC is the LQR of
+the same model), soft limits on roll, pitch and the speeds relative to their
+limits, one slack ``sigma_k`` per step (an exact L1 penalty ``rho_1`` plus the
+quadratic ``rho_2``), and the speed loop's linearised voltage
+kept in its range (hard rows, always feasible). The Hessian and the constraint
+matrix are built once; each step only updates ``q``, ``l`` and ``u``.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -51,36 +52,16 @@ from ._mpc_common import (
     statistics,
     wrap_expr,
 )
+from ._mpc_condense import condense
+from ._mpc_records import MpcStep
 from ._vehicle import Vehicle
 
 __all__ = ["LinearMpc", "MpcStep"]
 
 _OK = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
 _CAPPED = (osqp.SolverStatus.OSQP_MAX_ITER_REACHED, osqp.SolverStatus.OSQP_TIME_LIMIT_REACHED)
-
-
-@dataclass(frozen=True, eq=False)
-class MpcStep:
-    """One solved control step (returned by :meth:`LinearMpc.solve`)."""
-
-    inputs: np.ndarray
-    """Planned relative speed-squared deviations (N, n), as the QP returned them (inside
-    the box up to the solver tolerance)."""
-    omega: np.ndarray
-    """Rotor speed command (n,) rad/s: the first planned input, clipped into the box."""
-    slack: np.ndarray
-    """Slacks (N, 5) of the soft limits on roll, pitch and the three velocities."""
-    x0: np.ndarray
-    """The measured state in heading coordinates (12,)."""
-    disturbance: np.ndarray
-    """The disturbance estimate used (6,)."""
-    status: str
-    """The QP solver's status text."""
-    iterations: int
-    residual: float
-    """The QP's primal residual ``|A z - proj(A z)|_inf`` (constraint violation)."""
-    failed: bool
-    """True when the solver failed and the shifted previous plan was applied."""
+# OSQP reads bounds at or beyond this value as infinite (OSQP_INFTY).
+_INFINITY = 1e30
 
 
 class LinearMpc:
@@ -91,7 +72,7 @@ class LinearMpc:
     vehicle_or_model : Vehicle or Model
         The controller's model of the vehicle.
     config : MpcConfig
-        Horizon, rate, weights, soft limits, solver caps.
+        Horizon, rate, weights, soft limits, actuator model, solver caps.
     reference : Reference, optional
         Trajectory to preview over the horizon (``sample(time)``); without it the
         current reference row is extrapolated with its velocity and acceleration.
@@ -99,9 +80,11 @@ class LinearMpc:
     Notes
     -----
     Controller protocol: :attr:`rate` (Hz), :meth:`reset` and ``mpc(t, state, row)``
-    returning the rotor speed command (n,) rad/s. :meth:`statistics` reports solve
-    times, failures (steps that fell back to the shifted previous plan) and
-    iteration-capped steps.
+    returning the rotor speed command (n,) rad/s. ``state`` is the 12-state, or the
+    ``12 + n`` state of ``fly`` with motor dynamics, whose rotor speeds are then the
+    initial rotor states (with 12 entries the previous command is used, exact for
+    ideal actuators). :meth:`statistics` reports solve times, failures (steps that
+    fell back to the shifted previous plan) and iteration-capped steps.
     """
 
     def __init__(
@@ -114,23 +97,27 @@ class LinearMpc:
         model = vehicle_or_model if isinstance(vehicle_or_model, Model) else Model(vehicle_or_model)
         self.model = model
         self.config = config = config or MpcConfig()
-        self.hover = hover = HoverModel(model, config.dt)
+        self.hover = hover = HoverModel(
+            model, config.dt, lag=config.actuator_lag, speed_loop_gain=config.speed_loop_gain
+        )
         self.preview = ReferencePreview(config.horizon, config.dt, reference)
         n, horizon = model.n_rotors, config.horizon
-        self.n_rotors = n
-        q = config.weights.state_matrix()
+        self.n_rotors, self.n_states = n, hover.n_states
+        q = scipy.linalg.block_diag(
+            config.weights.state_matrix(), np.zeros((hover.n_states - 12,) * 2)
+        )
         r = config.weights.input * np.eye(n)
         self.terminal = scipy.linalg.solve_discrete_are(hover.a, hover.b, q, r)
         self.lqr_gain = np.linalg.solve(
             r + hover.b.T @ self.terminal @ hover.b, hover.b.T @ self.terminal @ hover.a
         )
-        self._build(q, r)
         self._s_low, self._s_high = hover.input_bounds(config.omega_min)
         if np.any(self._s_low > 0) or np.any(self._s_high < 0):
             raise ValueError(
                 f"{model.vehicle.name}: hover rotor speeds {hover.omega_hover} lie outside "
                 f"[omega_min, omega_max] = [{config.omega_min}, {model.omega_max}] rad/s"
             )
+        self._build(q, r)
         self._setup_solver(horizon, n)
         self._alpha = (
             0.0
@@ -139,9 +126,6 @@ class LinearMpc:
         )
         self._vectors = BufferedFunction(self._vector_function())
         self._matrix = self._vector_matrix()
-        self._q = np.zeros(self._n_u + self._n_s)
-        self._low = np.concatenate([-self._soft_limits, self._box_low])
-        self._high = np.concatenate([self._soft_limits, self._box_high])
         self.reset()
 
     # ---------------------------------------------------------------- set-up
@@ -151,49 +135,70 @@ class LinearMpc:
         return self.config.rate
 
     def _build(self, q: np.ndarray, r: np.ndarray) -> None:
-        hover, horizon, n = self.hover, self.config.horizon, self.n_rotors
-        a, b, e = hover.a, hover.b, hover.e
-        powers = [np.eye(12)]
-        for _ in range(horizon):
-            powers.append(a @ powers[-1])
-        phi = np.vstack(powers[1:])
-        gamma = np.zeros((12 * horizon, n * horizon))
-        psi = np.zeros((12 * horizon, 6))
-        for k in range(1, horizon + 1):
-            for j in range(k):
-                gamma[12 * (k - 1) : 12 * k, n * j : n * (j + 1)] = powers[k - 1 - j] @ b
-            psi[12 * (k - 1) : 12 * k] = sum(powers[i] for i in range(k)) @ e
+        hover, horizon, n, nx = self.hover, self.config.horizon, self.n_rotors, self.n_states
+        phi, gamma, psi = condense(hover.a, hover.b, hover.e, horizon)
         weights = [q] * (horizon - 1) + [self.terminal]
         q_bar = scipy.linalg.block_diag(*weights)
         self._gq = gamma.T @ q_bar
         self._hessian = self._gq @ gamma + np.kron(np.eye(horizon), r)
         self._phi, self._gamma, self._psi = phi, gamma, psi
         self._r_diag = np.tile(np.diag(r), horizon)
-        soft = np.array([12 * k + row for k in range(horizon) for row in SOFT_ROWS])
-        self._soft = soft
-        self._soft_limits = np.tile(self.config.soft_limits(), horizon)
+        self._soft = np.array([nx * k + row for k in range(horizon) for row in SOFT_ROWS])
+        # Soft rows relative to their limits, |c_j x_k| / limit_j <= 1 + sigma_k, with
+        # one slack per step for its five rows.
+        self._soft_scale = 1.0 / np.tile(self.config.soft_limits(), horizon)
+        # Voltage rows a_c s_c,k + a_s s_k, k = 0..N-1: s_0 is measured, s_k (k >= 1) the
+        # rotor rows of the predicted state x_k (rows of x_1..x_{N-1} in Phi, Gamma, Psi).
+        if hover.lag is not None:
+            a_c, a_s, low, high = hover.lag.voltage_rows()
+            rotor = np.array([nx * (k - 1) + 12 + i for k in range(1, horizon) for i in range(n)])
+            lagged = np.vstack([np.zeros((n, n * horizon)), gamma[rotor]])
+            self._volt_matrix = (
+                np.kron(np.eye(horizon), np.diag(a_c)) + np.tile(a_s, horizon)[:, None] * lagged
+            )
+            self._volt_rotor, self._volt_gain = rotor, np.tile(a_s, horizon)
+            self._volt_bounds = (np.tile(low, horizon), np.tile(high, horizon))
+        else:
+            self._volt_matrix = np.zeros((0, n * horizon))
 
     def _setup_solver(self, horizon: int, n: int) -> None:
         cfg = self.config
-        n_u, n_s = n * horizon, len(self._soft)
+        n_u, n_c, n_v = n * horizon, len(self._soft), self._volt_matrix.shape[0]
+        n_s = horizon
         hessian = sp.block_diag(
             [sp.csc_matrix(self._hessian), cfg.weights.slack * sp.identity(n_s)], format="csc"
         )
-        soft_rows = sp.hstack([sp.csc_matrix(self._gamma[self._soft]), -sp.identity(n_s)])
-        box_rows = sp.hstack([sp.identity(n_u), sp.csc_matrix((n_u, n_s))])
-        self._constraints = sp.vstack([soft_rows, box_rows], format="csc")
-        self._n_u, self._n_s = n_u, n_s
-        self._box_low = np.tile(self._s_low, horizon)
-        self._box_high = np.tile(self._s_high, horizon)
+        g_soft = sp.csc_matrix(self._soft_scale[:, None] * self._gamma[self._soft])
+        spread = sp.kron(sp.identity(horizon), np.ones((n_c // horizon, 1)), format="csc")
+        # Soft rows: c / limit - sigma <= 1, c / limit + sigma >= -1, sigma >= 0.
+        self._constraints = sp.vstack(
+            [
+                sp.hstack([g_soft, -spread]),
+                sp.hstack([g_soft, spread]),
+                sp.hstack([sp.csc_matrix((n_s, n_u)), sp.identity(n_s)]),
+                sp.hstack([sp.csc_matrix(self._volt_matrix), sp.csc_matrix((n_v, n_s))]),
+                sp.hstack([sp.identity(n_u), sp.csc_matrix((n_u, n_s))]),
+            ],
+            format="csc",
+        )
+        self._n_u, self._n_c, self._n_s, self._n_v = n_u, n_c, n_s, n_v
+        inf, one = np.full(n_c, _INFINITY), np.ones(n_c)
+        box_low, box_high = np.tile(self._s_low, horizon), np.tile(self._s_high, horizon)
+        volt = self._volt_bounds if n_v else (np.zeros(0), np.zeros(0))
+        self._low = np.concatenate([-inf, -one, np.zeros(n_s), volt[0], box_low])
+        self._high = np.concatenate([one, inf, np.full(n_s, _INFINITY), volt[1], box_high])
+        self._q = np.concatenate([np.zeros(n_u), np.full(n_s, cfg.weights.slack_linear)])
         self._solver = osqp.OSQP()
         self._solver.setup(
             sp.triu(hessian, format="csc"),
-            np.zeros(n_u + n_s),
+            self._q,
             self._constraints,
-            np.concatenate([-self._soft_limits, self._box_low]),
-            np.concatenate([self._soft_limits, self._box_high]),
+            self._low,
+            self._high,
             **cfg.osqp_settings(),
         )
+        self._low, self._high = self._low.copy(), self._high.copy()
+        self._bounds = (self._low.copy(), self._high.copy())
         # OSQP counts the set-up in the first solve's run time; solve once here so the
         # time limit of the first control step is not spent already.
         self._solver.solve(raise_error=False)
@@ -214,6 +219,7 @@ class LinearMpc:
             )
         self.disturbance = np.zeros(6)
         self._plan = np.zeros((self.config.horizon, self.n_rotors))
+        self._applied = np.zeros(self.n_rotors)
         self._previous: tuple[np.ndarray, np.ndarray, float, np.ndarray] | None = None
         self._times: list[float] = []
         self._iterations: list[int] = []
@@ -222,28 +228,39 @@ class LinearMpc:
         self.last_step: MpcStep | None = None
 
     def __call__(self, t: float, state: np.ndarray, reference_row: np.ndarray) -> np.ndarray:
-        """Rotor speed command (n,) rad/s for the measured ``state`` (12,) at time ``t``."""
+        """Rotor speed command (n,) rad/s for the measured ``state`` (12,) or (12 + n,)."""
         start = time.perf_counter()
-        state = np.asarray(state, dtype=float)[:12]
         rows = self.preview.rows(t, np.asarray(reference_row, dtype=float))
-        step = self.solve(state, rows, estimate=True)
+        step = self.solve(np.asarray(state, dtype=float), rows, estimate=True)
         self._times.append(time.perf_counter() - start)
         self.last_step = step
         return step.omega
 
+    def rotor_states(self, state: np.ndarray, *, previous: np.ndarray | None = None):
+        """Initial rotor states ``s`` (n,): from the rotor speeds of a (12 + n,) ``state``,
+        else the previous command (``previous``, this MPC's by default); in the box."""
+        if len(state) >= 12 + self.n_rotors:
+            s = (state[12 : 12 + self.n_rotors] / self.hover.omega_hover) ** 2 - 1.0
+        else:
+            s = self._applied if previous is None else previous
+        return np.clip(s, self._s_low, self._s_high)
+
     def _vector_function(self) -> ca.Function:
-        """``(state, rows, x_prev, s_prev, psi_prev, p_prev, d, alpha) -> z``.
+        """``(state, s_meas, rows, x_prev, s_prev, psi_prev, p_prev, d, alpha) -> z``.
 
         One call per step: the disturbance update from the last one-step prediction
         error and the references in heading coordinates, stacked as
-        ``z = [x0, d, x_ref[1..N], s_ref[0..N-1]]``.
+        ``z = [x0, d, x_ref[1..N], s_ref[0..N-1]]`` (rotor states and their references
+        included with ``actuator_lag``).
         """
-        hover, horizon, n = self.hover, self.config.horizon, self.n_rotors
+        hover, horizon, n, nx = self.hover, self.config.horizon, self.n_rotors, self.n_states
         sym = ca.SX
-        state, rows_flat = sym.sym("state", 12), sym.sym("rows", 11 * (horizon + 1))
-        x_prev, s_prev = sym.sym("x_prev", 12), sym.sym("s_prev", n)
+        state, s_meas = sym.sym("state", 12), sym.sym("s_meas", n)
+        rows_flat = sym.sym("rows", 11 * (horizon + 1))
+        x_prev, s_prev = sym.sym("x_prev", nx), sym.sym("s_prev", n)
         psi_prev, p_prev = sym.sym("psi_prev"), sym.sym("p_prev", 3)
         d, alpha = sym.sym("d", 6), sym.sym("alpha")
+        rotors = [s_meas] if nx > 12 else []
         # Disturbance estimate: the measured state in the previous step's heading
         # coordinates against the linear model's one-step prediction.
         now = heading_state(state)
@@ -253,6 +270,7 @@ class LinearMpc:
             now[3:8],
             wrap_expr(state[8] - psi_prev),
             now[9:12],
+            *rotors,
         )
         predicted = ca.DM(hover.a) @ x_prev + ca.DM(hover.b) @ s_prev + ca.DM(hover.e) @ d
         rows_idx = list(DISTURBANCE_ROWS)
@@ -260,41 +278,55 @@ class LinearMpc:
         d_new = d + alpha * ca.DM(np.linalg.pinv(hover.e[rows_idx])) @ innovation
         rows = ca.reshape(rows_flat, 11, horizon + 1).T
         x0, x_ref, s_ref = hover.targets_expr(state, rows, d_new)
+        if nx > 12:
+            x0, x_ref = ca.vertcat(x0, s_meas), ca.horzcat(x_ref, s_ref)
         stacked = ca.vertcat(x0, d_new, ca.vec(x_ref[1:, :].T), ca.vec(s_ref[:-1, :].T))
-        return ca.Function(
-            "lmpc_prepare",
-            [state, rows_flat, x_prev, s_prev, psi_prev, p_prev, d, alpha],
-            [stacked],
-            ["state", "rows", "x_prev", "s_prev", "psi_prev", "p_prev", "d", "alpha"],
-            ["z"],
-        )
+        names = ["state", "s_meas", "rows", "x_prev", "s_prev", "psi_prev", "p_prev", "d", "alpha"]
+        inputs = [state, s_meas, rows_flat, x_prev, s_prev, psi_prev, p_prev, d, alpha]
+        return ca.Function("lmpc_prepare", inputs, [stacked], names, ["z"])
 
     def _vector_matrix(self) -> np.ndarray:
-        """``[q_u; soft_free] = M @ [x0; d; x_ref; s_ref]``: gradient and free soft rows."""
-        n_ref = self._gq.shape[1]
-        gq_free = self._gq @ np.hstack([self._phi, self._psi])
-        gradient = np.hstack([gq_free, -self._gq, -np.diag(self._r_diag)])
-        free = np.hstack([self._phi, self._psi])[self._soft]
-        soft = np.hstack([free, np.zeros((len(self._soft), n_ref + len(self._r_diag)))])
-        return np.ascontiguousarray(np.vstack([gradient, soft]))
+        """``[q_u; soft_free; volt_free] = M @ [x0; d; x_ref; s_ref]``: the gradient and
+        the parts of the constraint rows that do not depend on the inputs."""
+        n_ref, n_r = self._gq.shape[1], len(self._r_diag)
+        free = np.hstack([self._phi, self._psi])
+        gradient = np.hstack([self._gq @ free, -self._gq, -np.diag(self._r_diag)])
+        soft = self._soft_scale[:, None] * free[self._soft]
+        blocks = [gradient, np.hstack([soft, np.zeros((len(self._soft), n_ref + n_r))])]
+        if self._n_v:
+            n, nx = self.n_rotors, self.n_states
+            lagged = np.vstack([np.eye(n, nx + 6, 12), free[self._volt_rotor]])
+            volt = self._volt_gain[:, None] * lagged
+            blocks.append(np.hstack([volt, np.zeros((self._n_v, n_ref + n_r))]))
+        return np.ascontiguousarray(np.vstack(blocks))
 
     def solve(self, state: np.ndarray, rows: np.ndarray, *, estimate: bool = False) -> MpcStep:
-        """Solve the QP for ``state`` (12,) and reference rows (N + 1, 11).
+        """Solve the QP for ``state`` ((12,) or (12 + n,)) and reference rows (N + 1, 11).
 
         With ``estimate`` the disturbance estimate is first updated from the previous
         step. Updates the plan, the warm start and the counters; returns the step.
         """
+        state = np.asarray(state, dtype=float)
+        s_meas = self.rotor_states(state)
         previous = self._previous
         alpha = self._alpha if (estimate and previous is not None) else 0.0
         if previous is None:
-            previous = (np.zeros(12), np.zeros(self.n_rotors), 0.0, np.zeros(3))
-        (z,) = self._vectors(state, rows.ravel(), *previous, self.disturbance, alpha)
-        x0, self.disturbance = z[:12].copy(), z[12:18].copy()
+            previous = (np.zeros(self.n_states), np.zeros(self.n_rotors), 0.0, np.zeros(3))
+        (z,) = self._vectors(state[:12], s_meas, rows.ravel(), *previous, self.disturbance, alpha)
+        nx = self.n_states
+        x0, disturbance = z[:nx].copy(), z[nx : nx + 6].copy()
         w = self._matrix @ z
-        n_u, n_s = self._n_u, self._n_s
+        n_u, n_c, n_v = self._n_u, self._n_c, self._n_v
         self._q[:n_u] = w[:n_u]
-        self._low[:n_s] = -self._soft_limits - w[n_u:]
-        self._high[:n_s] = self._soft_limits - w[n_u:]
+        soft = w[n_u : n_u + n_c]
+        low, high = self._bounds
+        self._high[:n_c] = high[:n_c] - soft
+        self._low[n_c : 2 * n_c] = low[n_c : 2 * n_c] - soft
+        if n_v:
+            volt = w[n_u + n_c :]
+            v0 = 2 * n_c + self._n_s
+            self._low[v0 : v0 + n_v] = low[v0 : v0 + n_v] - volt
+            self._high[v0 : v0 + n_v] = high[v0 : v0 + n_v] - volt
         info, x = self._solver_step()
         status = info.status_val
         plan = None
@@ -304,18 +336,22 @@ class LinearMpc:
                 plan = candidate.reshape(self.config.horizon, self.n_rotors).copy()
                 if status in _CAPPED:
                     self._limited += 1
-        failed = plan is None
+        failed = plan is None or not np.all(np.isfinite(disturbance))
         slack = np.zeros((self.config.horizon, 5))
         if failed:
             self._failures += 1
             plan = np.vstack([self._plan[1:], self._plan[-1:]])
         else:
-            slack = x[self._n_u :].reshape(self.config.horizon, 5).copy()
+            self.disturbance = disturbance
+            # The allowance sigma_k limit_j of each soft row (sigma_k is relative).
+            sigma = np.maximum(x[self._n_u :], 0.0)
+            slack = sigma[:, None] * self.config.soft_limits()[None, :]
         # The QP meets the box to its tolerance; the applied input meets it exactly.
         applied = np.clip(plan[0], self._s_low, self._s_high)
-        self._plan = plan
+        self._plan, self._applied = plan, applied
         self._iterations.append(int(info.iter))
-        self._previous = (x0.copy(), applied, float(state[8]), state[0:3].copy())
+        if not failed:
+            self._previous = (x0.copy(), applied, float(state[8]), state[0:3].copy())
         return MpcStep(
             inputs=plan,
             omega=self.hover.speeds(applied),
@@ -329,17 +365,14 @@ class LinearMpc:
         )
 
     def prediction(self, step: MpcStep) -> np.ndarray:
-        """The linear model's predicted states ``x_1..x_N`` (N, 12) for a step's plan."""
+        """The linear model's predicted states ``x_1..x_N`` (N, 12 or 12 + n) for a plan."""
         free = self._phi @ step.x0 + self._psi @ step.disturbance
-        return (free + self._gamma @ step.inputs.ravel()).reshape(self.config.horizon, 12)
+        shape = (self.config.horizon, self.n_states)
+        return (free + self._gamma @ step.inputs.ravel()).reshape(shape)
 
     def _solver_step(self):
-        """Update the vectors and solve; ``(info, x)``.
-
-        Calls the OSQP extension object directly when it is there (the wrapper's
-        ``update``/``solve`` add about 50 us of Python per step); the vectors are
-        finite, so the wrapper's clipping to ``OSQP_INFTY`` is not needed.
-        """
+        """Update the vectors and solve; ``(info, x)``. Calls OSQP's extension object
+        directly when it is there (the wrapper adds about 50 us of Python per step)."""
         core = getattr(self._solver, "_solver", None)
         if core is None:  # pragma: no cover - other osqp versions
             self._solver.update(q=self._q, l=self._low, u=self._high)

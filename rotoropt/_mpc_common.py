@@ -19,6 +19,9 @@ import numpy as np
 from ._frames import rot_z, rotation_inertial_from_body
 from ._linearise import linearize
 from ._model import Model
+from ._mpc_actuator import actuator_lag
+from ._mpc_records import MpcStatistics as MpcStatistics
+from ._mpc_records import statistics as statistics
 from ._trim import trim
 
 __all__ = ["MpcConfig", "MpcStatistics", "MpcWeights", "ReferencePreview", "wrap_angle"]
@@ -57,7 +60,14 @@ class MpcWeights:
     input: float = 1.0
     """On each relative speed-squared deviation."""
     slack: float = 1e5
-    """On the squared violation of each soft state limit (per rad^2 or (m/s)^2)."""
+    """On the squared relative violation of the soft limits, ``sigma_k^2`` (``sigma_k``
+    the largest violation at step k as a fraction of its limit)."""
+    slack_linear: float = 1e3
+    """On ``sigma_k`` itself: an L1 penalty, exact (the limit holds whenever it can)
+    once it exceeds the limit's multiplier, measured up to about 5e3 on 2 m steps;
+    1e3 plus the quadratic keeps those plans within 0.5 deg of the tilt limit, while
+    5e3 needs about ten times more OSQP iterations (ADMM with a small fixed rho
+    builds large multipliers slowly)."""
 
     def __post_init__(self) -> None:
         values = [*self.position, *self.velocity, *self.attitude, *self.rates]
@@ -67,6 +77,8 @@ class MpcWeights:
             raise ValueError(f"input weight must be finite and > 0, got {self.input!r}")
         if not (math.isfinite(self.slack) and self.slack > 0):
             raise ValueError(f"slack weight must be finite and > 0, got {self.slack!r}")
+        if not (math.isfinite(self.slack_linear) and self.slack_linear >= 0):
+            raise ValueError(f"slack_linear must be finite and >= 0, got {self.slack_linear!r}")
 
     def state_matrix(self) -> np.ndarray:
         """The diagonal state weight ``Q`` (12, 12)."""
@@ -101,6 +113,12 @@ class MpcConfig:
     """Absolute and relative tolerance of the QP solver (OSQP)."""
     rho: float = 0.01
     """OSQP's ADMM penalty, fixed (no adaptive updates, which would refactorise)."""
+    actuator_lag: bool = True
+    """Model ``fly``'s closed speed loop (rotor states, lag, voltage rows; see
+    :mod:`rotoropt._mpc_actuator`); ``False`` assumes the rotors follow at once."""
+    speed_loop_gain: float | None = None
+    """The speed loop's ``motor_p``; ``None``: ``default_gains(model)["motor_p"]``, what
+    ``fly`` uses without gains."""
 
     def __post_init__(self) -> None:
         if not (isinstance(self.horizon, int) and self.horizon >= 1):
@@ -154,47 +172,6 @@ class MpcConfig:
 SOFT_ROWS = _SOFT_ROWS
 
 
-@dataclass(frozen=True)
-class MpcStatistics:
-    """What the MPC did over a run (since the last ``reset``)."""
-
-    steps: int
-    """Control steps solved."""
-    failures: int
-    """Steps where the solver failed and the shifted previous solution was applied."""
-    iteration_limited: int
-    """Steps that stopped at the iteration or time cap (their iterate was applied)."""
-    solve_time_median: float
-    """Median wall time of one control step (s), Python overhead included."""
-    solve_time_p99: float
-    """99th percentile of the same (s)."""
-    iterations_median: float
-    """Median solver iterations per step."""
-
-    def to_dict(self) -> dict:
-        return {
-            "steps": self.steps,
-            "failures": self.failures,
-            "iteration_limited": self.iteration_limited,
-            "solve_time_median": self.solve_time_median,
-            "solve_time_p99": self.solve_time_p99,
-            "iterations_median": self.iterations_median,
-        }
-
-
-def statistics(times: list[float], iterations: list[int], failures: int, limited: int):
-    """An :class:`MpcStatistics` from per-step records."""
-    t = np.asarray(times) if times else np.zeros(1)
-    return MpcStatistics(
-        steps=len(times),
-        failures=failures,
-        iteration_limited=limited,
-        solve_time_median=float(np.median(t)),
-        solve_time_p99=float(np.percentile(t, 99)),
-        iterations_median=float(np.median(iterations)) if iterations else 0.0,
-    )
-
-
 class ReferencePreview:
     """Reference rows (REFERENCE_FIELDS order, 11 columns) over a prediction horizon.
 
@@ -241,22 +218,36 @@ class HoverModel:
     The continuous model is :func:`rotoropt.linearize` at :func:`rotoropt.trim`'s hover,
     extended by a constant acceleration disturbance ``d`` (6,) on the rows
     :data:`DISTURBANCE_ROWS`, and discretised with a zero-order hold over ``dt``.
+
+    With ``lag`` the state has ``12 + n`` entries: the last ``n`` are the rotor states
+    ``s`` and the inputs are the commands ``s_c``, with ``ds/dt = (s_c - s) / tau_cl``
+    (:attr:`lag`, an :class:`~rotoropt._mpc_actuator.ActuatorLag` with gain
+    ``speed_loop_gain``).
     """
 
-    def __init__(self, model: Model, dt: float) -> None:
+    def __init__(
+        self, model: Model, dt: float, *, lag: bool = False, speed_loop_gain: float | None = None
+    ) -> None:
         self.model, self.dt = model, dt
         n = model.n_rotors
         self.n_inputs = n
         self.trim = trim(model)
+        self.lag = actuator_lag(model, self.trim, gain=speed_loop_gain) if lag else None
+        self.n_states = nx = 12 + n if lag else 12
         self.omega_hover = self.trim.rotor_speed.copy()
         continuous = linearize(model, self.trim, inputs="rotor_speed")
-        inject = np.zeros((12, 6))
-        inject[list(DISTURBANCE_ROWS), range(6)] = 1.0
         # d Omega / d s = Omega_h / 2 at s = 0.
         b_s = np.asarray(continuous.B) * (self.omega_hover / 2.0)[None, :]
-        augmented = control.ss(
-            continuous.A, np.hstack([b_s, inject]), np.eye(12), np.zeros((12, n + 6))
-        )
+        a_full, b_full = np.zeros((nx, nx)), np.zeros((nx, n))
+        a_full[:12, :12] = continuous.A
+        if self.lag is None:
+            b_full[:12] = b_s
+        else:
+            a_full[:12, 12:] = b_s
+            a_full[12:, 12:], b_full[12:] = self.lag.continuous()
+        inject = np.zeros((nx, 6))
+        inject[list(DISTURBANCE_ROWS), range(6)] = 1.0
+        augmented = control.ss(a_full, np.hstack([b_full, inject]), np.eye(nx), 0)
         discrete = control.c2d(augmented, dt, method="zoh")
         self.a_cont, self.b_cont, self.e_cont = np.asarray(continuous.A), b_s, inject
         self.a = np.asarray(discrete.A)

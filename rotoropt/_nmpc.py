@@ -1,22 +1,20 @@
 """Nonlinear MPC on the full model: multiple shooting, real-time iteration or ipopt.
 
-The prediction model is one RK4 step (:func:`explicit_rk_step`) of
-:attr:`Model.dynamics` per control step, with the inputs written as relative
-speed-squared deviations ``s`` (as in :class:`LinearMpc`) and a constant
-acceleration disturbance ``d`` on the velocity and rate rows, estimated online
-from the one-step prediction error (offset-free, as for the linear MPC).
+Prediction model: one RK4 step of :attr:`Model.dynamics` per control step, driven
+(with ``actuator_lag``, the default) by the rotor states ``s`` of ``fly``'s speed
+loop, a first-order lag of the commands ``s_c`` solved exactly within the step
+(:mod:`rotoropt._nmpc_model`), plus a constant acceleration disturbance ``d`` on the
+velocity and rate rows, estimated online from the one-step prediction error.
 
-Decision variables ``w = (x_0..x_N, s_0..s_{N-1}, sigma)``, positions relative to
-the vehicle, yaw and references unwrapped near the current yaw. The cost is a
-least-squares residual ``r(w)``: the state error ``e_k`` in the reference's heading
-frame (position, inertial velocity, attitude, rates) weighted by ``Q`` and, at the
-end, by the Riccati matrix of the hover linearisation; input errors weighted by
-``R``; soft-limit slacks by ``rho``. Constraints: ``x_0`` equals the measurement,
-``x_{k+1} = F(x_k, s_k, d)``, box limits on ``s``, and the soft tilt and speed limits.
+Variables ``w = (x_0..x_N, s_c,0..s_c,N-1, sigma_1..sigma_N)``, positions relative to
+the vehicle, yaw unwrapped near the current yaw. Cost: a least-squares residual (the
+state error in the reference's heading frame weighted by ``Q`` and, at the end, by
+the LMPC's Riccati matrix; input errors by ``R``; relative slacks by ``rho_2``) plus
+the L1 slack term ``rho_1 sum sigma``. Constraints: ``x_0`` measured, ``x_{k+1} =
+F(x_k, s_c,k, d)``, the rotor box, ``|c(x_k)| <= limit (1 + sigma_k)``, ``sigma >= 0``
+and the speed loop's voltage rows (as in :class:`LinearMpc`).
 
-``solver="rti"``: one Gauss-Newton SQP step per control step (the real-time
-iteration), a sparse QP in ``dw`` with the structure fixed at set-up; each step
-only replaces the values of the matrices and vectors (OSQP ``update``).
+``solver="rti"``: one Gauss-Newton SQP step per control step (:mod:`rotoropt._rti`);
 ``solver="ipopt"``: the same NLP solved to convergence, for reference.
 """
 
@@ -28,9 +26,8 @@ import time
 import casadi as ca
 import numpy as np
 import osqp
-import scipy.sparse as sp
 
-from ._frames import rot_z, rotation_inertial_from_body
+from ._frames import rot_z
 from ._integrators import RK4, explicit_rk_step
 from ._lmpc import LinearMpc
 from ._model import Model
@@ -43,6 +40,7 @@ from ._mpc_common import (
     statistics,
     wrap_expr,
 )
+from ._nmpc_model import FLOOR, lag_step, soft_quantities, state_error
 from ._rti import ShootingQp
 from ._vehicle import Vehicle
 
@@ -65,13 +63,14 @@ class NonlinearMpc:
     solver : {"rti", "ipopt"}
         One SQP step per control step, or ipopt to convergence.
     scaling : int
-        OSQP's Ruiz scaling iterations for the RTI QP; 0 (default) because a matrix
-        update would redo the scaling every step (about 0.2 ms).
+        OSQP's Ruiz scaling iterations for the RTI QP [10]. Each matrix update redoes
+        the scaling (about 0.2 ms), but with the rotor states and the L1 slack the
+        unscaled QP (0) needs several times more ADMM iterations on a 2 m step.
     compiled : bool, optional
         Compile the stage Jacobians to C (cached on disk): ``None`` when a compiler is
         present, ``True`` to require one, ``False`` for CasADi's SX virtual machine.
     qp_rho : float
-        OSQP's ADMM penalty for the (unscaled) RTI QP, in place of ``config.rho``.
+        OSQP's ADMM penalty for the (scaled) RTI QP [1.0], in place of ``config.rho``.
 
     Notes
     -----
@@ -86,9 +85,9 @@ class NonlinearMpc:
         config: MpcConfig | None = None,
         reference=None,
         solver: str = "rti",
-        scaling: int = 0,
+        scaling: int = 10,
         compiled: bool | None = None,
-        qp_rho: float = 0.03,
+        qp_rho: float = 1.0,
     ) -> None:
         if solver not in ("rti", "ipopt"):
             raise ValueError(f"solver = {solver!r}: choose 'rti' or 'ipopt'")
@@ -99,7 +98,7 @@ class NonlinearMpc:
         self.linear = LinearMpc(model, config=config)
         self.hover = self.linear.hover
         self.preview = ReferencePreview(config.horizon, config.dt, reference)
-        self.n_rotors = model.n_rotors
+        self.n_rotors, self.n_states = model.n_rotors, self.hover.n_states
         self._s_low, self._s_high = self.hover.input_bounds(config.omega_min)
         self._alpha = (
             0.0
@@ -115,49 +114,58 @@ class NonlinearMpc:
         """Control rate (Hz)."""
         return self.config.rate
 
-    # ---------------------------------------------------------------- set-up
     def _build(self) -> None:
         cfg, hover, n, horizon = self.config, self.hover, self.n_rotors, self.config.horizon
+        nx = self.n_states
         sym = ca.SX if self.model.symbol is ca.SX else ca.MX
         x, s, d = sym.sym("x", 12), sym.sym("s", n), sym.sym("d", 6)
-        omega = ca.sqrt(hover.omega_hover**2 * (1 + s))
-        xdot = self.model.dynamics(x, omega) + ca.DM(hover.inject) @ d
-        f = ca.Function("nmpc_f", [x, s, d], [xdot], ["x", "s", "d"], ["xdot"])
-        self.step = explicit_rk_step(f, cfg.dt, RK4)
+        if hover.lag is None:
+            omega = hover.omega_hover * ca.sqrt(ca.fmax(1 + s, FLOOR))
+            xdot = self.model.dynamics(x, omega) + ca.DM(hover.inject) @ d
+            f = ca.Function("nmpc_f", [x, s, d], [xdot], ["x", "s", "d"], ["xdot"])
+            self.step = explicit_rk_step(f, cfg.dt, RK4)
+        else:
+            self.step = lag_step(self.model, hover, cfg.dt, sym)
         self._predict = BufferedFunction(self.step)
         e_rows = list(DISTURBANCE_ROWS)
         self._observer = np.linalg.pinv(hover.e[e_rows])
 
-        n_x, n_s, n_soft = 12 * (horizon + 1), n * horizon, 5 * horizon
+        n_x, n_s, n_soft = nx * (horizon + 1), n * horizon, horizon
         w = sym.sym("w", n_x + n_s + n_soft)
-        states = ca.reshape(w[:n_x], 12, horizon + 1)
+        states = ca.reshape(w[:n_x], nx, horizon + 1)
         inputs = ca.reshape(w[n_x : n_x + n_s], n, horizon)
-        slack = ca.reshape(w[n_x + n_s :], 5, horizon)
-        # Parameters: measured state (relative position), disturbance, state references
-        # (12 per step: position, inertial velocity, attitude, rates) and input references.
-        x0, dist = sym.sym("x0", 12), sym.sym("d", 6)
-        x_ref = sym.sym("x_ref", 12, horizon + 1)
+        slack = w[n_x + n_s :]
+        # Parameters: measured state (relative position, rotor states), disturbance, state
+        # references (position, inertial velocity, attitude, rates, rotor states) and input
+        # references.
+        x0, dist = sym.sym("x0", nx), sym.sym("d", 6)
+        x_ref = sym.sym("x_ref", nx, horizon + 1)
         s_ref = sym.sym("s_ref", n, horizon)
         params = ca.vertcat(x0, dist, ca.vec(x_ref), ca.vec(s_ref))
 
-        q_sqrt = np.sqrt(cfg.weights.state_matrix())
-        p_sqrt = np.linalg.cholesky(self.linear.terminal).T
+        q_sqrt, p_sqrt = self._weights()
         r_sqrt = math.sqrt(cfg.weights.input)
+        limits = ca.DM(cfg.soft_limits())
         residuals, defects, soft = [], [states[:, 0] - x0], []
         for k in range(horizon):
             xk, xn = states[:, k], states[:, k + 1]
             defects.append(xn - self.step(xk, inputs[:, k], dist))
             residuals.append(r_sqrt * (inputs[:, k] - s_ref[:, k]))
-            error = _state_error(xn, x_ref[:, k + 1])
+            error = state_error(xn, x_ref[:, k + 1])
             residuals.append(ca.DM(p_sqrt if k == horizon - 1 else q_sqrt) @ error)
-            soft.append(_soft_quantities(xn) - slack[:, k])
-        residuals.append(math.sqrt(cfg.weights.slack) * ca.vec(slack))
+            c = soft_quantities(xn) / limits
+            soft += [c - slack[k], c + slack[k]]
+        if hover.lag is not None:
+            a_c, a_s, _, _ = hover.lag.voltage_rows()
+            soft += [ca.DM(a_c) * inputs[:, k] + ca.DM(a_s) * states[12:, k]
+                     for k in range(horizon)]  # fmt: skip
+        residuals.append(math.sqrt(cfg.weights.slack) * slack)
         residual = ca.vertcat(*residuals)
         equality, soft_rows = ca.vertcat(*defects), ca.vertcat(*soft)
         self._sizes = (n_x, n_s, n_soft, equality.numel(), soft_rows.numel())
-        self._limits = np.tile(cfg.soft_limits(), horizon)
         self._w_sym, self._p_sym = w, params
         self._residual, self._equality, self._soft_rows = residual, equality, soft_rows
+        self._objective = 0.5 * ca.sumsqr(residual) + cfg.weights.slack_linear * ca.sum1(slack)
         if self.solver == "ipopt":
             self._build_ipopt()
         else:
@@ -167,27 +175,39 @@ class NonlinearMpc:
     def _build_rti(self) -> None:
         """The structured Gauss-Newton QP (pattern fixed here, values per step)."""
         cfg, horizon = self.config, self.config.horizon
-        q_sqrt = np.sqrt(cfg.weights.state_matrix())
-        weights = np.array([q_sqrt] * (horizon - 1) + [np.linalg.cholesky(self.linear.terminal).T])
+        q_sqrt, p_sqrt = self._weights()
+        weights = np.array([q_sqrt] * (horizon - 1) + [p_sqrt])
         settings = cfg.osqp_settings(scaling=self._scaling, rho=self._qp_rho)
+        lag = self.hover.lag
         self._qp = ShootingQp(
             self.step,
-            _state_error,
-            _soft_quantities,
+            state_error,
+            soft_quantities,
             weights,
             cfg.weights.input,
             cfg.weights.slack,
             (self._s_low, self._s_high),
             cfg.soft_limits(),
             settings,
+            slack_linear=cfg.weights.slack_linear,
+            voltage=lag.voltage_rows() if lag is not None else None,
             compiled=self._compiled,
         )
+
+    def _weights(self) -> tuple[np.ndarray, np.ndarray]:
+        """Square roots of the stage weight (on the 12 errors; none on the rotor states)
+        and of the LMPC's Riccati terminal weight, both (nx, nx)."""
+        q = np.zeros((self.n_states, self.n_states))
+        q[:12, :12] = np.sqrt(self.config.weights.state_matrix())
+        # Symmetric square root: P is singular along rotor states with no effect (n > 4).
+        values, vectors = np.linalg.eigh(self.linear.terminal)
+        return q, np.sqrt(np.maximum(values, 0.0))[:, None] * vectors.T
 
     def _build_ipopt(self) -> None:
         nlp = {
             "x": self._w_sym,
             "p": self._p_sym,
-            "f": 0.5 * ca.sumsqr(self._residual),
+            "f": self._objective,
             "g": ca.vertcat(self._equality, self._soft_rows),
         }
         options = {"ipopt.print_level": 0, "print_time": False, "ipopt.tol": 1e-10}
@@ -197,6 +217,7 @@ class NonlinearMpc:
         """``(state, rows, d) -> (x0, x_ref, s_ref)`` with positions relative to the vehicle."""
         horizon, hover = self.config.horizon, self.hover
         state, d = ca.SX.sym("state", 12), ca.SX.sym("d", 6)
+        s_meas = ca.SX.sym("s_meas", self.n_rotors)
         flat = ca.SX.sym("rows", 11 * (horizon + 1))
         rows = ca.reshape(flat, 11, horizon + 1).T
         psi = state[8]
@@ -214,11 +235,13 @@ class NonlinearMpc:
         position = rows[:, 0:3] - ca.repmat(state[0:3].T, horizon + 1, 1)
         x_ref = ca.horzcat(position, rows[:, 3:6], attitude, ca.vertcat(*yaw), rates, rows[:, 10])
         x0 = ca.vertcat(ca.DM.zeros(3, 1), state[3:12])
+        if hover.lag is not None:
+            x0, x_ref = ca.vertcat(x0, s_meas), ca.horzcat(x_ref, inputs)
         return ca.Function(
             "nmpc_references",
-            [state, flat, d],
+            [state, s_meas, flat, d],
             [x0, ca.vec(x_ref.T), ca.vec(inputs[:-1, :].T)],
-            ["state", "rows", "d"],
+            ["state", "s_meas", "rows", "d"],
             ["x0", "x_ref", "s_ref"],
         )
 
@@ -234,6 +257,7 @@ class NonlinearMpc:
                 f"the MPC was built for {self.n_rotors} rotors, the plant has {model.n_rotors}"
             )
         self.disturbance = np.zeros(6)
+        self._applied = np.zeros(self.n_rotors)
         self._guess: np.ndarray | None = None
         self._previous: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._times: list[float] = []
@@ -242,11 +266,11 @@ class NonlinearMpc:
         self._limited = 0
 
     def __call__(self, t: float, state: np.ndarray, reference_row: np.ndarray) -> np.ndarray:
-        """Rotor speed command (n,) rad/s for the measured ``state`` (12,) at time ``t``."""
+        """Rotor speed command (n,) rad/s for the measured ``state`` (12,) or (12 + n,)."""
         start = time.perf_counter()
-        state = np.asarray(state, dtype=float)[:12]
+        state = np.asarray(state, dtype=float)
         rows = self.preview.rows(t, np.asarray(reference_row, dtype=float))
-        self._estimate(state)
+        self._estimate(state[:12])
         omega = self.solve(state, rows)
         self._times.append(time.perf_counter() - start)
         return omega
@@ -263,8 +287,10 @@ class NonlinearMpc:
         )
 
     def parameters(self, state: np.ndarray, rows: np.ndarray) -> np.ndarray:
-        """The NLP parameter vector for ``state`` (12,) and reference rows (N + 1, 11)."""
-        x0, x_ref, s_ref = self._references(state, rows.ravel(), self.disturbance)
+        """The NLP parameter vector for ``state`` ((12,) or (12 + n,), see
+        :meth:`LinearMpc.rotor_states`) and reference rows (N + 1, 11)."""
+        s_meas = self.linear.rotor_states(state, previous=self._applied)
+        x0, x_ref, s_ref = self._references(state[:12], s_meas, rows.ravel(), self.disturbance)
         return np.concatenate([x0, self.disturbance, x_ref, s_ref])
 
     def solve(self, state: np.ndarray, rows: np.ndarray, *, iterations: int = 1) -> np.ndarray:
@@ -284,39 +310,42 @@ class NonlinearMpc:
         self._guess = w
         n_x = self._sizes[0]
         s0 = np.clip(w[n_x : n_x + self.n_rotors], self._s_low, self._s_high)
-        self._previous = (params[:12].copy(), s0, state[0:3].copy())
+        self._previous = (params[: self.n_states].copy(), s0, state[0:3].copy())
+        self._applied = s0
         return self.hover.speeds(s0)
 
     def _shifted_guess(self, state: np.ndarray, params: np.ndarray) -> np.ndarray:
         """The previous solution one step on, about the new position; ``x_0`` measured."""
         horizon, n = self.config.horizon, self.n_rotors
         n_x, n_s, n_soft, _, _ = self._sizes
-        x0 = params[:12]
+        nx = self.n_states
+        x0 = params[:nx]
         if self._guess is None:
             return np.concatenate([np.tile(x0, horizon + 1), np.zeros(n_s + n_soft)])
         w = self._guess
-        states = w[:n_x].reshape(horizon + 1, 12).copy()
+        states = w[:n_x].reshape(horizon + 1, nx).copy()
         states[:, 0:3] -= state[0:3] - self._previous[2]
         # Keep the guessed yaw continuous with the measured one.
         states[:, 8] -= 2 * np.pi * np.round((states[1, 8] - x0[8]) / (2 * np.pi))
         states = np.vstack([states[1:], states[-1:]])
         inputs = w[n_x : n_x + n_s].reshape(horizon, n)
-        slack = w[n_x + n_s :].reshape(horizon, 5)
+        slack = w[n_x + n_s :]
         return np.concatenate(
             [
                 states.ravel(),
                 np.vstack([inputs[1:], inputs[-1:]]).ravel(),
-                np.vstack([slack[1:], slack[-1:]]).ravel(),
+                slack[1:],
+                slack[-1:],
             ]
         )
 
     def _sqp_step(self, w: np.ndarray, params: np.ndarray):
         """One Gauss-Newton SQP step from ``w``: ``(w + dw, solved, QP iterations)``."""
-        horizon, n = self.config.horizon, self.n_rotors
-        x_ref = params[18 : 18 + 12 * (horizon + 1)].reshape(horizon + 1, 12)
-        s_ref = params[18 + 12 * (horizon + 1) :].reshape(horizon, n)
+        horizon, n, nx = self.config.horizon, self.n_rotors, self.n_states
+        x_ref = params[nx + 6 : nx + 6 + nx * (horizon + 1)].reshape(horizon + 1, nx)
+        s_ref = params[nx + 6 + nx * (horizon + 1) :].reshape(horizon, n)
         w_new, ok, capped, iterations = self._qp.step(
-            w, params[:12], x_ref[1:], s_ref, params[12:18]
+            w, params[:nx], x_ref[1:], s_ref, params[nx : nx + 6]
         )
         if capped:
             self._limited += 1
@@ -328,8 +357,18 @@ class NonlinearMpc:
         low, high = np.full(guess.size, -np.inf), np.full(guess.size, np.inf)
         low[n_x : n_x + n_s] = np.tile(self._s_low, horizon)
         high[n_x : n_x + n_s] = np.tile(self._s_high, horizon)
-        g_low = np.concatenate([np.zeros(n_eq), -self._limits])
-        g_high = np.concatenate([np.zeros(n_eq), self._limits])
+        low[n_x + n_s :] = 0.0
+        # Soft rows per step: c / limit - sigma <= 1 and c / limit + sigma >= -1; then the
+        # voltage rows.
+        n_c, inf = len(self.config.soft_limits()), np.inf
+        soft_low = np.tile(np.concatenate([np.full(n_c, -inf), -np.ones(n_c)]), horizon)
+        soft_high = np.tile(np.concatenate([np.ones(n_c), np.full(n_c, inf)]), horizon)
+        if self.hover.lag is not None:
+            _, _, v_low, v_high = self.hover.lag.voltage_rows()
+            soft_low = np.concatenate([soft_low, np.tile(v_low, horizon)])
+            soft_high = np.concatenate([soft_high, np.tile(v_high, horizon)])
+        g_low = np.concatenate([np.zeros(n_eq), soft_low])
+        g_high = np.concatenate([np.zeros(n_eq), soft_high])
         result = self._nlp(x0=guess, p=params, lbx=low, ubx=high, lbg=g_low, ubg=g_high)
         stats = self._nlp.stats()
         ok = bool(stats["success"])
@@ -337,12 +376,12 @@ class NonlinearMpc:
         return (w if ok else guess), ok, int(stats.get("iter_count", 0))
 
     def plan(self) -> tuple[np.ndarray, np.ndarray]:
-        """The last solution: states (N + 1, 12), positions relative to the vehicle at the
-        solve, and inputs (N, n) as relative speed-squared deviations."""
+        """The last solution: states (N + 1, 12 or 12 + n), positions relative to the
+        vehicle at the solve, and inputs (N, n) as relative speed-squared deviations."""
         if self._guess is None:
             raise ValueError("no plan yet: call the controller or solve() first")
         n_x, n_s = self._sizes[0], self._sizes[1]
-        states = self._guess[:n_x].reshape(self.config.horizon + 1, 12)
+        states = self._guess[:n_x].reshape(self.config.horizon + 1, self.n_states)
         return states, self._guess[n_x : n_x + n_s].reshape(self.config.horizon, self.n_rotors)
 
     def statistics(self) -> MpcStatistics:
@@ -357,30 +396,5 @@ class NonlinearMpc:
         return out
 
     def __repr__(self) -> str:
-        c = self.config
-        return (
-            f"NonlinearMpc({self.model.vehicle.name!r}, N={c.horizon}, {c.rate:g} Hz, "
-            f"{self.solver})"
-        )
-
-
-def _state_error(x, ref):
-    """State error in the reference's heading frame (12,): position, inertial velocity,
-    attitude, rates. ``ref`` = (position, NED velocity, roll, pitch, yaw, rates)."""
-    rot = rot_z(ref[8])
-    velocity = rotation_inertial_from_body(x[6], x[7], x[8]) @ x[3:6]
-    return ca.vertcat(rot @ (x[0:3] - ref[0:3]), rot @ (velocity - ref[3:6]), x[6:12] - ref[6:12])
-
-
-def _soft_quantities(x):
-    """Roll, pitch and the inertial velocity in the heading frame (5,): the soft-limited
-    quantities (as in :class:`LinearMpc`)."""
-    return ca.vertcat(x[6], x[7], rotation_inertial_from_body(x[6], x[7], 0) @ x[3:6])
-
-
-def _csc(sparsity: ca.Sparsity, values: np.ndarray) -> sp.csc_matrix:
-    """A scipy CSC matrix with CasADi's pattern (explicit zeros kept)."""
-    shape = (sparsity.size1(), sparsity.size2())
-    return sp.csc_matrix(
-        (np.asarray(values, dtype=float), sparsity.row(), sparsity.colind()), shape=shape
-    )
+        c, name = self.config, self.model.vehicle.name
+        return f"NonlinearMpc({name!r}, N={c.horizon}, {c.rate:g} Hz, {self.solver})"

@@ -1,14 +1,18 @@
 """The structured Gauss-Newton QP of a multiple-shooting problem, solved with OSQP.
 
-Variables ``w = (x_0..x_N, s_0..s_{N-1}, sigma_1..sigma_N)``. The stage ``k`` terms
+Variables ``w = (x_0..x_N, s_0..s_{N-1}, sigma_1..sigma_N)``, one relative slack
+``sigma_k >= 0`` per step for its soft rows. The stage ``k`` terms
 depend only on ``(x_k, s_k, x_{k+1})``, so one CasADi stage Function, mapped over the
 horizon, gives every Jacobian block; numpy scatters the blocks into the fixed
 sparsity of OSQP's ``P`` and ``A`` (set up once), and each SQP step only replaces
 values (``update``), which refactorises the KKT matrix but never re-analyses it.
 
-Cost: ``sum_k |W_k e(x_{k+1}, r_{k+1})|^2 + r |s_k - s_ref,k|^2 + rho |sigma_k|^2``;
-constraints: ``x_0 = x0``, ``x_{k+1} = F(x_k, s_k, d)``, ``s_min <= s_k <= s_max``,
-``|c(x_{k+1}) - sigma_k| <= limits``.
+Cost: ``sum_k |W_k e(x_{k+1}, r_{k+1})|^2 + r |s_k - s_ref,k|^2 + rho_2 sigma_k^2
++ 2 rho_1 sigma_k`` (halved in the QP); constraints: ``x_0 = x0``, ``x_{k+1} = F(x_k,
+s_k, d)``, ``s_min <= s_k <= s_max``, ``|c(x_{k+1})| <= limits (1 + sigma_k)``,
+``sigma_k >= 0`` and optional linear rows ``low <= a_c s_k + a_s x_k[12:] <= high``
+(the speed loop's voltage). A non-finite linearisation or QP answer is reported as a
+failure and ``w`` is returned unchanged.
 """
 
 from __future__ import annotations
@@ -24,6 +28,8 @@ __all__ = ["ShootingQp"]
 
 _OK = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
 _CAPPED = (osqp.SolverStatus.OSQP_MAX_ITER_REACHED, osqp.SolverStatus.OSQP_TIME_LIMIT_REACHED)
+# OSQP reads bounds at or beyond this value as infinite (OSQP_INFTY).
+_INFINITY = 1e30
 
 
 def _compile(function: ca.Function) -> ca.Function | None:
@@ -63,17 +69,23 @@ class ShootingQp:
     weights : (N, n_e, n_e) array
         Square roots ``W_k`` of the state weights (the last one the terminal weight).
     input_weight, slack_weight : float
+        Weights of the inputs and of the squared relative slacks.
     box : ((n,), (n,)) arrays
         Input bounds; ``limits`` (n_c,) the soft limits.
     settings : dict
         OSQP settings.
+    slack_linear : float
+        L1 weight on the relative slacks.
+    voltage : ((n,), (n,), (n,), (n,)) arrays, optional
+        ``(a_c, a_s, low, high)``: the rows ``low <= a_c s_k + a_s x_k[12:] <= high``.
     compiled : bool, optional
         Compile the stage Jacobians to C (cached on disk): ``None`` when a compiler is
         there, ``True`` to require it, ``False`` for CasADi's SX virtual machine.
     """
 
     def __init__(self, step, error, soft, weights, input_weight, slack_weight, box, limits,
-                 settings, *, compiled: bool | None = None) -> None:  # fmt: skip
+                 settings, *, slack_linear: float = 0.0, voltage=None,
+                 compiled: bool | None = None) -> None:  # fmt: skip
         horizon, n_e, _ = weights.shape
         n_x, n = step.size1_in(0), step.size1_in(1)
         n_d = step.size1_in(2)
@@ -83,7 +95,8 @@ class ShootingQp:
         defect = xn - step(xk, sk, d)
         residual = w_sqrt @ error(xn, ref)
         j_e = ca.jacobian(residual, xn)
-        c = soft(xn)
+        # Soft quantities relative to their limits.
+        c = soft(xn) / ca.DM(np.asarray(limits, dtype=float))
         n_c = c.numel()
         stage = ca.Function(
             "shooting_stage",
@@ -112,10 +125,14 @@ class ShootingQp:
         self._stages = BufferedFunction(mapped)
         self._stages.args[5][:] = np.concatenate([wk.ravel(order="F") for wk in weights])
         self.horizon, self.n_x, self.n, self.n_c = horizon, n_x, n, n_c
-        self.sizes = (n_x * (horizon + 1), n * horizon, n_c * horizon)
+        self.sizes = (n_x * (horizon + 1), n * horizon, horizon)
         self._input_weight, self._slack_weight = input_weight, slack_weight
+        self._slack_linear = slack_linear
         self._box = (np.tile(box[0], horizon), np.tile(box[1], horizon))
-        self._limits = np.tile(limits, horizon)
+        self._voltage = None
+        if voltage is not None:
+            a_c, a_s, low, high = (np.asarray(v, dtype=float) for v in voltage)
+            self._voltage = (a_c, a_s, np.tile(low, horizon), np.tile(high, horizon))
         self._build_patterns()
         self._setup(settings)
 
@@ -124,11 +141,11 @@ class ShootingQp:
         horizon, n_x, n, n_c = self.horizon, self.n_x, self.n, self.n_c
         o_s, o_c = self.sizes[0], self.sizes[0] + self.sizes[1]
         n_w = sum(self.sizes)
-        # Value vector per step: [1, -1, jac_x, jac_s, hess, soft_jac, r, rho] (see _values).
+        # Value vector per step: [1, -1, jac_x, jac_s, hess, soft_jac, r, rho, a_c, a_s].
         sizes = [1, 1, n_x * n_x * horizon, n_x * n * horizon, n_x * n_x * horizon]
-        sizes += [n_c * n_x * horizon, 1, 1]
+        sizes += [n_c * n_x * horizon, 1, 1, n, n]
         start = np.cumsum([0, *sizes])
-        one, minus, jx, js, hx, cx, rw, sw = start[:8]
+        one, minus, jx, js, hx, cx, rw, sw, ac, as_ = start[:10]
 
         def block(k_rows, k_cols, rows0, cols0, base, nr, nc):
             i, j = np.meshgrid(np.arange(nr), np.arange(nc), indexing="ij")
@@ -150,22 +167,35 @@ class ShootingQp:
             add(*block(k, k, r0, o_s + n * k, js, n_x, n))
             add(r0 + np.arange(n_x), n_x * (k + 1) + np.arange(n_x), one)
         n_eq = n_x * (horizon + 1)
-        for k in range(horizon):
-            r0 = n_eq + n_c * k
-            add(*block(k, k, r0, n_x * (k + 1), cx, n_c, n_x))
-            add(r0 + np.arange(n_c), o_c + n_c * k + np.arange(n_c), minus)
-        n_rows = n_eq + n_c * horizon
+        # Soft rows: c_k - sigma_k <= 1, then c_k + sigma_k >= -1, then sigma_k >= 0.
+        for side, sign in enumerate((minus, one)):
+            for k in range(horizon):
+                r0 = n_eq + n_c * (k + side * horizon)
+                add(*block(k, k, r0, n_x * (k + 1), cx, n_c, n_x))
+                add(r0 + np.arange(n_c), np.full(n_c, o_c + k), sign)
+        n_rows = n_eq + 2 * n_c * horizon
+        add(n_rows + np.arange(horizon), o_c + np.arange(horizon), one)
+        n_rows += horizon
+        if self._voltage is not None:
+            k_rows = n_rows + np.arange(n * horizon)
+            add(k_rows, o_s + np.arange(n * horizon), ac + np.tile(np.arange(n), horizon))
+            rotor = np.array([n_x * k + 12 + i for k in range(horizon) for i in range(n)])
+            add(k_rows, rotor, as_ + np.tile(np.arange(n), horizon))
+            n_rows += n * horizon
+        self._v_rows = n_rows
         add(n_rows + np.arange(n * horizon), o_s + np.arange(n * horizon), one)
         self._a_tags, self._a_src = _pattern(rows, cols, srcs, (n_rows + n * horizon, n_w))
         rows, cols, srcs = [], [], []
         for k in range(horizon):
             add(*block(k, k, n_x * (k + 1), n_x * (k + 1), hx, n_x, n_x))
         add(o_s + np.arange(n * horizon), o_s + np.arange(n * horizon), rw)
-        add(o_c + np.arange(n_c * horizon), o_c + np.arange(n_c * horizon), sw)
+        add(o_c + np.arange(horizon), o_c + np.arange(horizon), sw)
         self._p_tags, self._p_src = _pattern(rows, cols, srcs, (n_w, n_w), upper=True)
         self.n_eq, self.n_rows = n_eq, n_rows + n * horizon
         self._values = np.zeros(start[-1])
         self._values[[one, minus, rw, sw]] = (1.0, -1.0, self._input_weight, self._slack_weight)
+        if self._voltage is not None:
+            self._values[ac : ac + n], self._values[as_ : as_ + n] = self._voltage[:2]
         self._slices = [slice(start[i], start[i + 1]) for i in (2, 3, 4, 5)]
         self._q = np.zeros(n_w)
         self._lower, self._upper = np.zeros(self.n_rows), np.zeros(self.n_rows)
@@ -191,11 +221,13 @@ class ShootingQp:
 
         ``ref`` (N, n_e) references of ``x_1..x_N``; ``s_ref`` (N, n) input references.
         """
-        n_xs, n_s, _ = self.sizes
-        n_x, n_eq = self.n_x, self.n_eq
+        n_xs, n_s, n_sig = self.sizes
+        n_x, n_eq, n, horizon = self.n_x, self.n_eq, self.n, self.horizon
         jx, js, dfc, hx, gx, c, cx = self._stages(
             w[: n_xs - n_x], w[n_xs : n_xs + n_s], w[n_x:n_xs], ref.ravel(), d
         )
+        if not all(np.all(np.isfinite(v)) for v in (jx, js, dfc, hx, gx, c, cx)):
+            return w, False, False, 0
         values = self._values
         for piece, part in zip(self._slices, (jx, js, hx, cx), strict=True):
             values[piece] = part
@@ -204,17 +236,26 @@ class ShootingQp:
         q = self._q
         q[n_x:n_xs] = gx
         q[n_xs : n_xs + n_s] = self._input_weight * (s - s_ref.ravel())
-        q[n_xs + n_s :] = self._slack_weight * sigma
+        q[n_xs + n_s :] = self._slack_weight * sigma + self._slack_linear
         low, high = self._lower, self._upper
         low[:n_x] = x0 - w[:n_x]
         low[n_x:n_eq] = -dfc
         high[:n_eq] = low[:n_eq]
-        n_c = len(self._limits)
-        soft = c - sigma
-        low[n_eq : n_eq + n_c] = -self._limits - soft
-        high[n_eq : n_eq + n_c] = self._limits - soft
-        low[n_eq + n_c :] = self._box[0] - s
-        high[n_eq + n_c :] = self._box[1] - s
+        n_c = self.n_c * horizon
+        spread = np.repeat(sigma, self.n_c)
+        upper, lower = slice(n_eq, n_eq + n_c), slice(n_eq + n_c, n_eq + 2 * n_c)
+        low[upper], high[upper] = -_INFINITY, 1.0 - (c - spread)
+        low[lower], high[lower] = -1.0 - (c + spread), _INFINITY
+        bound = slice(n_eq + 2 * n_c, n_eq + 2 * n_c + n_sig)
+        low[bound], high[bound] = -sigma, _INFINITY
+        if self._voltage is not None:
+            a_c, a_s, v_low, v_high = self._voltage
+            rotor = w[: n_xs - n_x].reshape(horizon, n_x)[:, 12:].ravel()
+            volts = np.tile(a_c, horizon) * s + np.tile(a_s, horizon) * rotor
+            rows = slice(bound.stop, bound.stop + n * horizon)
+            low[rows], high[rows] = v_low - volts, v_high - volts
+        low[self._v_rows :] = self._box[0] - s
+        high[self._v_rows :] = self._box[1] - s
         p_x, a_x = values[self._p_src], values[self._a_src]
         if self._core is not None:
             self._core.update_data_mat(P_x=p_x, P_i=None, A_x=a_x, A_i=None)

@@ -61,22 +61,32 @@ def test_unconstrained_solution_is_the_lqr(crazyflie):
     )
     mpc = LinearMpc(crazyflie, config=config)
     hover = mpc.hover
-    q = config.weights.state_matrix()
+    # The model has the 12 + 4 states of the speed-loop lag; the rotor states carry no
+    # stage weight (their cost is the input's).
+    q = scipy.linalg.block_diag(config.weights.state_matrix(), np.zeros((4, 4)))
     r = config.weights.input * np.eye(4)
     p_dare = scipy.linalg.solve_discrete_are(hover.a, hover.b, q, r)
     gain = np.linalg.solve(r + hover.b.T @ p_dare @ hover.b, hover.b.T @ p_dare @ hover.a)
     # Small state (inputs stay inside the rotor box), with tilt and a yaw.
+    # Small enough that the commands also keep the speed loop's voltage inside its range
+    # (the hard voltage rows allow about +0.08 on s_c from hover on the Crazyflie).
     x = np.array([0.03, -0.02, 0.01, 0.05, -0.04, 0.02, 0.02, -0.015, 0.3, 0.1, -0.05, 0.02])
+    x *= 0.1
     step = mpc.solve(x, np.zeros((config.horizon + 1, 11)))
     # Error state in heading coordinates: position and velocity turned by Rz(psi).
     heading = rotation_inertial_from_body(x[6], x[7], 0.0)
     velocity = np.asarray(ca.DM(heading) @ x[3:6]).ravel()
     c, s = math.cos(x[8]), math.sin(x[8])
     position = np.array([c * x[0] + s * x[1], -s * x[0] + c * x[1], x[2]])
-    error = np.concatenate([position, velocity, x[6:12]])
+    # Rotor states: a 12-state measurement takes the previous command (none yet: hover).
+    error = np.concatenate([position, velocity, x[6:12], np.zeros(4)])
     expected = -gain @ error
     # The rotor box is inactive (strictly inside), so the QP is unconstrained.
     assert np.all((step.inputs > mpc._s_low + 0.1) & (step.inputs < mpc._s_high - 0.1))
+    a_c, a_s, low, high = hover.lag.voltage_rows()
+    rotor = np.vstack([np.zeros(4), mpc.prediction(step)[:-1, 12:]])
+    volts = a_c * step.inputs + a_s * rotor
+    assert np.all((volts > low + 0.1) & (volts < high - 0.1))
     # OSQP at eps 1e-10 on a problem with inputs of order 0.1: 1e-7 covers its residuals.
     np.testing.assert_allclose(step.inputs[0], expected, rtol=0, atol=1e-7)
     assert step.failed is False
@@ -84,7 +94,8 @@ def test_unconstrained_solution_is_the_lqr(crazyflie):
 
 def test_terminal_weight_is_the_riccati_solution(crazyflie):
     mpc = LinearMpc(crazyflie)
-    hover, q = mpc.hover, mpc.config.weights.state_matrix()
+    hover = mpc.hover
+    q = scipy.linalg.block_diag(mpc.config.weights.state_matrix(), np.zeros((4, 4)))
     r = mpc.config.weights.input * np.eye(4)
     p = mpc.terminal
     residual = (
@@ -121,20 +132,29 @@ def test_constraints_hold_in_closed_loop(crazyflie):
     omega = np.array([entry[1] for entry in log])
     assert np.all(omega <= crazyflie.omega_max * (1 + 1e-12))
     assert np.all(omega >= 0)
-    # The rotor box is active at some point (the step is aggressive).
-    assert np.any(omega >= crazyflie.omega_max * (1 - 1e-6)) or np.any(omega <= 1e-6)
+    a_c, a_s, v_low, v_high = mpc.hover.lag.voltage_rows()
+    at_voltage_limit = False
     limits = config.soft_limits()
     solved = [step for _, _, step in log if step.status in ("solved", "solved inaccurate")]
     assert len(solved) == len(log)
     for step in solved:
         predicted = mpc.prediction(step)[:, list(SOFT_ROWS)]
         # The slack bounds each violation, up to the QP's primal residual (the solver
-        # tolerance); 1e-12 for rounding.
-        margin = step.residual + 1e-12
-        assert np.all(np.abs(predicted) <= limits + np.abs(step.slack) + margin)
+        # tolerance; the soft rows are relative to their limits); 1e-12 for rounding.
+        margin = step.residual * limits + 1e-12
+        assert np.all(np.abs(predicted) <= limits + step.slack + margin)
+        assert np.all(step.slack >= 0)
         # The plan meets the rotor box to the same residual.
+        margin = step.residual + 1e-12
         assert np.all(step.inputs >= mpc._s_low - margin)
         assert np.all(step.inputs <= mpc._s_high + margin)
+        # And the speed loop's voltage rows (in volts: scaled by |a_c| ~ 20 V).
+        rotor = np.vstack([step.x0[12:], mpc.prediction(step)[:-1, 12:]])
+        volts = a_c * step.inputs + a_s * rotor
+        assert np.all((volts >= v_low - 20 * margin) & (volts <= v_high + 20 * margin))
+        at_voltage_limit |= bool(np.any(volts <= v_low + 1e-2) or np.any(volts >= v_high - 1e-2))
+    # The voltage rows bind at some point (the step is aggressive).
+    assert at_voltage_limit
     tilt = np.max(np.abs(states[:, 6:8]))
     # The plant is nonlinear and the limit soft: allow 2 degrees over the 12 degree limit.
     assert tilt < config.max_tilt + math.radians(2)
@@ -235,3 +255,30 @@ def test_cli_fly_controller(controller, capsys):
     assert status == 0
     metrics = json.loads(capsys.readouterr().out)
     assert metrics["rmse"] < 0.01
+
+
+def _step_flight(model, controller, duration):
+    """The comparison study's 2 m step north through fly, motor dynamics on (the MPC's
+    command goes through the speed loop); returns the FlightResult."""
+    reference = rotoropt.step((2.0, 0.0, -1.0), start=(0.0, 0.0, -1.0))
+    return rotoropt.fly(model, reference, controller=controller, duration=duration)
+
+
+# Max tilt over the 35 deg soft limit allowed in closed loop: the plan keeps the tilt
+# within its slack (< 0.5 deg with the default weights); the plant is nonlinear and its
+# rotors follow the speed loop, not the lag model, which adds up to about 1 deg.
+TILT_TOLERANCE = math.radians(1.5)
+
+
+@pytest.mark.parametrize("name", ["crazyflie", "hummingbird"])
+def test_step_with_motor_dynamics(models, name):
+    """2 m step with motor dynamics (Crazyflie: 72 ms motors): no divergence, settled,
+    within the tilt soft limit. Without the lag model it diverged at t = 0.13 s."""
+    model = models(name)
+    # No wall-time cap, so that the test does not depend on the machine's load.
+    mpc = LinearMpc(model, config=MpcConfig(time_limit=0.0))
+    result = _step_flight(model, mpc, 3.0)
+    assert result.metrics().settling_time < 2.0
+    assert np.max(np.abs(result.state[:, 6:8])) < mpc.config.max_tilt + TILT_TOLERANCE
+    assert result.position_error[-1] < 0.01
+    assert result.controller_info["failures"] == 0

@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from test_lmpc import fly_local
+from test_lmpc import TILT_TOLERANCE, _step_flight, fly_local
 
 import rotoropt
 from rotoropt._lmpc import LinearMpc
@@ -43,13 +43,14 @@ def test_rti_iterated_converges_to_ipopt(crazyflie):
     rti = NonlinearMpc(crazyflie, config=config, compiled=False)
     ipopt = NonlinearMpc(crazyflie, config=config, solver="ipopt")
     ipopt.solve(x, rows)
-    rti.solve(x, rows, iterations=15)
+    rti.solve(x, rows, iterations=30)
     states_rti, inputs_rti = rti.plan()
     states_ip, inputs_ip = ipopt.plan()
     # ipopt at tol 1e-10 and the QP at 1e-9: the Gauss-Newton fixed point equals the KKT
-    # point of the least-squares NLP; 1e-6 covers both solvers' tolerances.
+    # point of the least-squares NLP; 1e-6 covers both solvers' tolerances (the QP's are
+    # on its Ruiz-scaled rows, so unscaled body rates of order 1 rad/s get 2e-6).
     np.testing.assert_allclose(inputs_rti, inputs_ip, rtol=0, atol=1e-6)
-    np.testing.assert_allclose(states_rti, states_ip, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(states_rti, states_ip, rtol=0, atol=2e-6)
 
 
 def test_short_horizon_matches_linear_mpc_near_hover(crazyflie):
@@ -64,9 +65,11 @@ def test_short_horizon_matches_linear_mpc_near_hover(crazyflie):
     s_lin = lmpc.solve(x, rows).inputs[0]
     nmpc.solve(x, rows, iterations=10)
     s_nl = nmpc.plan()[1][0]
-    # Second-order terms: |x|^2 ~ 1e-7 against |s| ~ 1e-3; RK4 vs exact ZOH ~ dt^5.
+    # Second-order terms: |x|^2 ~ 1e-7 against |s| ~ 1e-3. RK4 against the exact ZOH:
+    # the rotor lag decays by e^-3 within a step, and RK4's quadrature of that transient
+    # (two substeps) is about 0.2 % off; 0.3 % of |s| covers both.
     assert np.max(np.abs(s_lin)) > 1e-4
-    np.testing.assert_allclose(s_nl, s_lin, rtol=0, atol=1e-3 * np.max(np.abs(s_lin)))
+    np.testing.assert_allclose(s_nl, s_lin, rtol=0, atol=3e-3 * np.max(np.abs(s_lin)))
 
 
 def test_circle_tracking_crazyflie(crazyflie):
@@ -115,3 +118,34 @@ def test_circle_through_fly(crazyflie):
     result = rotoropt.fly(crazyflie, reference, controller=NonlinearMpc(crazyflie), duration=8.0)
     assert result.metrics().rmse < 0.01
     assert result.controller_info["failures"] == 0
+
+
+@pytest.mark.parametrize("name", ["crazyflie", "hummingbird"])
+def test_step_with_motor_dynamics(models, name):
+    """2 m step through fly with motor dynamics: no divergence (it diverged at 0.13 s on
+    the Crazyflie, 0.48 s on the hummingbird), settled, within the tilt soft limit, and
+    no solver failure."""
+    model = models(name)
+    # No wall-time cap, so that the test does not depend on the machine's load.
+    mpc = NonlinearMpc(model, config=MpcConfig(time_limit=0.0))
+    result = _step_flight(model, mpc, 3.0)
+    assert result.metrics().settling_time < 2.0
+    assert np.max(np.abs(result.state[:, 6:8])) < mpc.config.max_tilt + TILT_TOLERANCE
+    assert result.position_error[-1] < 0.01
+    assert result.controller_info["failures"] == 0
+
+
+def test_failed_qp_falls_back_to_the_shifted_plan(crazyflie):
+    """A non-finite linearisation (NaN state) is a recorded failure: the shifted previous
+    plan is applied, never NaN."""
+    mpc = NonlinearMpc(crazyflie, compiled=False)
+    rows = np.zeros((21, 11))
+    rows[:, 2] = -1.0
+    omega = mpc.solve(_state(), rows)
+    _, before = mpc.plan()
+    bad = _state()
+    bad[10] = np.nan
+    omega = mpc.solve(bad, rows)
+    assert np.all(np.isfinite(omega))
+    assert mpc.statistics().failures == 1
+    np.testing.assert_allclose(mpc.plan()[1][:-1], before[1:], rtol=0, atol=0)

@@ -1,0 +1,34 @@
+"""Condensing: the states of a linear prediction as a function of the inputs."""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["condense"]
+
+
+def condense(a: np.ndarray, b: np.ndarray, e: np.ndarray, horizon: int):
+    """``X = Phi x_0 + Gamma S + Psi d`` for ``x_{k+1} = A x_k + B s_k + E d``.
+
+    Parameters
+    ----------
+    a, b, e : (nx, nx), (nx, n), (nx, n_d) arrays
+    horizon : int
+        ``N``; ``X = (x_1..x_N)`` and ``S = (s_0..s_{N-1})`` stacked.
+
+    Returns
+    -------
+    phi : (nx N, nx); gamma : (nx N, n N), lower block-triangular; psi : (nx N, n_d)
+    """
+    nx, n = b.shape
+    powers = [np.eye(nx)]
+    for _ in range(horizon):
+        powers.append(a @ powers[-1])
+    phi = np.vstack(powers[1:])
+    gamma = np.zeros((nx * horizon, n * horizon))
+    psi = np.zeros((nx * horizon, e.shape[1]))
+    for k in range(1, horizon + 1):
+        for j in range(k):
+            gamma[nx * (k - 1) : nx * k, n * j : n * (j + 1)] = powers[k - 1 - j] @ b
+        psi[nx * (k - 1) : nx * k] = sum(powers[i] for i in range(k)) @ e
+    return phi, gamma, psi

@@ -1,0 +1,62 @@
+"""The nonlinear MPC's prediction model: the lagged-rotor step, state error, soft rows."""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from ._frames import rot_z, rotation_inertial_from_body
+from ._integrators import RK4, explicit_rk_step
+
+__all__ = ["FLOOR", "LAG_SUBSTEPS", "lag_step", "soft_quantities", "state_error"]
+
+# Floor of 1 + s under the square root Omega = Omega_h sqrt(1 + s): 1 % of hover speed.
+FLOOR = 1e-4
+# RK4 substeps of the rigid body under the lagged rotors: at 50 Hz the lag decays by
+# e^-3 within a step (Crazyflie), and RK4's quadrature of that transient is 2 % off with
+# one substep, 0.2 % with two.
+LAG_SUBSTEPS = 2
+
+
+def lag_step(model, hover, dt: float, sym) -> ca.Function:
+    """``F(x[12 + n], s_c, d) -> x_next`` with the rotor states of the lag exact.
+
+    Under a held command the lag gives ``s(t) = s_c + (s_k - s_c) exp(-t / tau_cl)``;
+    RK4 integrates the 12 rigid-body states with that ``s(t)`` (time is an extra
+    state), so the fast rotor pole is not integrated explicitly. ``hover`` is the
+    :class:`~rotoropt._mpc_common.HoverModel` with its lag; ``sym`` is ``ca.SX`` or
+    ``ca.MX``.
+    """
+    n = model.n_rotors
+    tau = ca.DM(hover.lag.time_constant)
+    x, elapsed = sym.sym("x", 12), sym.sym("t")
+    s_k, s_c, d = sym.sym("s_k", n), sym.sym("s_c", n), sym.sym("d", 6)
+    rotor = s_c + (s_k - s_c) * ca.exp(-elapsed / tau)
+    # The floor keeps the square root (and its derivative) finite for any QP iterate.
+    omega = hover.omega_hover * ca.sqrt(ca.fmax(1 + rotor, FLOOR))
+    xdot = model.dynamics(x, omega) + ca.DM(hover.inject[:12]) @ d
+    f = ca.Function("nmpc_f", [ca.vertcat(x, elapsed), s_k, s_c, d], [ca.vertcat(xdot, 1)])
+    body = explicit_rk_step(f, dt, RK4, substeps=LAG_SUBSTEPS)
+    full, command = sym.sym("x", 12 + n), sym.sym("s", n)
+    moved = body(ca.vertcat(full[:12], 0), full[12:], command, d)[:12]
+    settled = command + (full[12:] - command) * ca.exp(-dt / tau)
+    return ca.Function(
+        "nmpc_step", [full, command, d], [ca.vertcat(moved, settled)], ["x", "s", "d"], ["xf"]
+    )
+
+
+def state_error(x, ref):
+    """State error in the reference's heading frame (12,): position, inertial velocity,
+    attitude, rates. ``ref`` = (position, NED velocity, roll, pitch, yaw, rates), then
+    the rotor states with the actuator lag (their errors appended)."""
+    rot = rot_z(ref[8])
+    velocity = rotation_inertial_from_body(x[6], x[7], x[8]) @ x[3:6]
+    error = [rot @ (x[0:3] - ref[0:3]), rot @ (velocity - ref[3:6]), x[6:12] - ref[6:12]]
+    if ref.numel() > 12:
+        error.append(x[12:] - ref[12:])
+    return ca.vertcat(*error)
+
+
+def soft_quantities(x):
+    """Roll, pitch and the inertial velocity in the heading frame (5,): the soft-limited
+    quantities (as in :class:`LinearMpc`)."""
+    return ca.vertcat(x[6], x[7], rotation_inertial_from_body(x[6], x[7], 0) @ x[3:6])
