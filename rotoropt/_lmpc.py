@@ -202,6 +202,9 @@ class LinearMpc:
         # OSQP counts the set-up in the first solve's run time; solve once here so the
         # time limit of the first control step is not spent already.
         self._solver.solve(raise_error=False)
+        # Dual warm start: sigma >= 0 rows hold the L1 weight (slow for ADMM to build).
+        self._y0 = np.zeros(len(self._low))
+        self._y0[2 * n_c : 2 * n_c + n_s] = -cfg.weights.slack_linear
 
     # --------------------------------------------------------------- running
     def set_reference(self, reference) -> None:
@@ -226,6 +229,7 @@ class LinearMpc:
         self._failures = 0
         self._limited = 0
         self.last_step: MpcStep | None = None
+        self._solver.warm_start(x=np.zeros(self._n_u + self._n_s), y=self._y0)
 
     def __call__(self, t: float, state: np.ndarray, reference_row: np.ndarray) -> np.ndarray:
         """Rotor speed command (n,) rad/s for the measured ``state`` (12,) or (12 + n,)."""
@@ -371,8 +375,7 @@ class LinearMpc:
         return (free + self._gamma @ step.inputs.ravel()).reshape(shape)
 
     def _solver_step(self):
-        """Update the vectors and solve; ``(info, x)``. Calls OSQP's extension object
-        directly when it is there (the wrapper adds about 50 us of Python per step)."""
+        """Update the vectors and solve; ``(info, x)``, through OSQP's extension object."""
         core = getattr(self._solver, "_solver", None)
         if core is None:  # pragma: no cover - other osqp versions
             self._solver.update(q=self._q, l=self._low, u=self._high)
@@ -394,5 +397,4 @@ class LinearMpc:
         return out
 
     def __repr__(self) -> str:
-        c = self.config
-        return f"LinearMpc({self.model.vehicle.name!r}, N={c.horizon}, {c.rate:g} Hz)"
+        return f"LinearMpc({self.model.vehicle.name!r}, N={self.config.horizon}, {self.rate:g} Hz)"

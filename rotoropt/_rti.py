@@ -213,6 +213,12 @@ class ShootingQp:
         self._core = getattr(self._solver, "_solver", None)
         # The first solve's run time includes the set-up; spend it here, not in step 1.
         self._solver.solve(raise_error=False)
+        # Warm start of the duals: each sigma >= 0 row holds the L1 weight while no soft
+        # limit is active (ADMM builds that up slowly).
+        y0 = np.zeros(self.n_rows)
+        start = self.n_eq + 2 * self.n_c * self.horizon
+        y0[start : start + self.horizon] = -self._slack_linear
+        self._solver.warm_start(x=np.zeros(n_w), y=y0)
 
     # -------------------------------------------------------------- solving
     def step(self, w: np.ndarray, x0: np.ndarray, ref: np.ndarray, s_ref: np.ndarray,
