@@ -100,13 +100,17 @@ def checks(name: str, scale: float) -> list[tuple]:
     return [(a, b, c, d * scale, e, f * scale) for a, b, c, d, e, f in out]
 
 
-def off_objective(name: str, initial, tuned, scale: float) -> list[dict]:
-    """Position RMSE (whole flight and after ``steady_after``) and 2 % settling, per check."""
+def off_objective(name: str, tuned, scale: float) -> list[dict]:
+    """Position RMSE (whole flight and after ``steady_after``) and 2 % settling, per check.
+
+    "default" are the gains ``rotoropt.fly`` uses without ``gains=`` (``default_gains`` at
+    its 1 ms step: stronger than the 2 ms defaults the tuner starts from).
+    """
     rows = []
     for label, vehicle, reference, duration, disturbances, steady in checks(name, scale):
         model = rotoropt.Model(vehicle)
         row = {"check": label}
-        for which, gains in (("default", initial), ("tuned", tuned)):
+        for which, gains in (("default", rotoropt.default_gains(model)), ("tuned", tuned)):
             flight = rotoropt.fly(
                 model, reference, gains=gains, duration=duration, disturbances=disturbances
             )
@@ -238,7 +242,7 @@ def tune_preset(name: str, setting: dict, out: Path, gains_dir: Path, first: boo
     step_figure(name, before, after, figures / f"tune_{name}_steps.png")
     bode_figure(name, problem, initial, result.gains, figures / f"tune_{name}_bode.png")
     progress(f"{name}: off-objective checks")
-    checked = off_objective(name, initial, result.gains, setting["checks"])
+    checked = off_objective(name, result.gains, setting["checks"])
     _, _, terms0 = problem.simulation.values(problem.theta_of(initial))
     _, _, terms1 = problem.simulation.values(problem.theta_of(result.gains))
     return {
@@ -325,7 +329,9 @@ def markdown(rows: list[dict], setting: dict, full: bool, elapsed: float) -> str
         "",
         "## Off the objective: flights users fly (default against tuned gains)",
         "",
-        "`rotoropt.fly` at dt = 1 ms (the gains were tuned at 2 ms), position RMSE over the "
+        "`rotoropt.fly` at dt = 1 ms (the gains were tuned at 2 ms); *default*: the gains "
+        "`fly` uses without `gains=` (`default_gains` at 1 ms, stronger than the 2 ms "
+        "defaults of the table above); position RMSE over the "
         "whole flight and after the ramp-in, step or failure (steady), and the 2 % settling "
         "time of the step. Circles: r = 1 m, centre 1 m up, rate ramped in over one period; "
         "no drag: `vehicle.replace(aero=rotoropt.Aero())`; mass +20 %: "

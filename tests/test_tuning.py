@@ -157,7 +157,7 @@ def test_robust_and_multi_start_on_a_small_case():
     scenarios = (Scenario("step up", target=(0.0, 0.0, -1.0)),)
     common = dict(scenarios=scenarios, duration=0.3, max_iter=3, compile=False, ms_points=40)
     robust = tune_pid(model, robust=True, **common)
-    nominal = tune_pid(model, **common)
+    nominal = tune_pid("hummingbird", **common)  # a preset name is resolved like fly's
     # Four plants flown: the robust cost at the defaults differs from the nominal one.
     assert robust.initial_cost != pytest.approx(nominal.initial_cost, rel=1e-6)
     assert robust.feasible and robust.cost <= robust.initial_cost
