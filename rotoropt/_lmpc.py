@@ -42,7 +42,6 @@ from ._frames import rot_z
 from ._model import Model
 from ._mpc_common import (
     DISTURBANCE_ROWS,
-    SOFT_ROWS,
     BufferedFunction,
     HoverModel,
     MpcConfig,
@@ -128,7 +127,6 @@ class LinearMpc:
         self._matrix = self._vector_matrix()
         self.reset()
 
-    # ---------------------------------------------------------------- set-up
     @property
     def rate(self) -> float:
         """Control rate (Hz)."""
@@ -143,9 +141,9 @@ class LinearMpc:
         self._hessian = self._gq @ gamma + np.kron(np.eye(horizon), r)
         self._phi, self._gamma, self._psi = phi, gamma, psi
         self._r_diag = np.tile(np.diag(r), horizon)
-        self._soft = np.array([nx * k + row for k in range(horizon) for row in SOFT_ROWS])
+        self._soft = np.kron(np.eye(horizon), self.config.soft_matrix(nx))
         # Soft rows relative to their limits, |c_j x_k| / limit_j <= 1 + sigma_k, with
-        # one slack per step for its five rows.
+        # one slack per step for its seven rows.
         self._soft_scale = 1.0 / np.tile(self.config.soft_limits(), horizon)
         # Voltage rows a_c s_c,k + a_s s_k, k = 0..N-1: s_0 is measured, s_k (k >= 1) the
         # rotor rows of the predicted state x_k (rows of x_1..x_{N-1} in Phi, Gamma, Psi).
@@ -168,7 +166,7 @@ class LinearMpc:
         hessian = sp.block_diag(
             [sp.csc_matrix(self._hessian), cfg.weights.slack * sp.identity(n_s)], format="csc"
         )
-        g_soft = sp.csc_matrix(self._soft_scale[:, None] * self._gamma[self._soft])
+        g_soft = sp.csc_matrix(self._soft_scale[:, None] * (self._soft @ self._gamma))
         spread = sp.kron(sp.identity(horizon), np.ones((n_c // horizon, 1)), format="csc")
         # Soft rows: c / limit - sigma <= 1, c / limit + sigma >= -1, sigma >= 0.
         self._constraints = sp.vstack(
@@ -295,7 +293,7 @@ class LinearMpc:
         n_ref, n_r = self._gq.shape[1], len(self._r_diag)
         free = np.hstack([self._phi, self._psi])
         gradient = np.hstack([self._gq @ free, -self._gq, -np.diag(self._r_diag)])
-        soft = self._soft_scale[:, None] * free[self._soft]
+        soft = self._soft_scale[:, None] * (self._soft @ free)
         blocks = [gradient, np.hstack([soft, np.zeros((len(self._soft), n_ref + n_r))])]
         if self._n_v:
             n, nx = self.n_rotors, self.n_states
@@ -341,7 +339,7 @@ class LinearMpc:
                 if status in _CAPPED:
                     self._limited += 1
         failed = plan is None or not np.all(np.isfinite(disturbance))
-        slack = np.zeros((self.config.horizon, 5))
+        slack = np.zeros((self.config.horizon, 7))
         if failed:
             self._failures += 1
             plan = np.vstack([self._plan[1:], self._plan[-1:]])

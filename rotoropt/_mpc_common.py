@@ -29,8 +29,6 @@ __all__ = ["MpcConfig", "MpcStatistics", "MpcWeights", "ReferencePreview", "wrap
 # Rows of the 12-state vector where an unknown constant acceleration can enter the
 # disturbance model: body accelerations (u, v, w) and angular accelerations (p, q, r).
 DISTURBANCE_ROWS = (3, 4, 5, 9, 10, 11)
-# States with soft limits: roll, pitch (tilt) and the three velocities (speed).
-_SOFT_ROWS = (6, 7, 3, 4, 5)
 
 
 def wrap_angle(angle):
@@ -164,12 +162,32 @@ class MpcConfig:
         return settings
 
     def soft_limits(self) -> np.ndarray:
-        """Limits (5,) on roll, pitch and the three velocities, in the order of the soft rows."""
-        tilt, speed, vertical = self.max_tilt, self.max_speed, self.max_vertical_speed
-        return np.array([tilt, tilt, speed, speed, vertical])
+        """Limits (7,) of the soft rows of :meth:`soft_matrix`: four tilt faces, then the
+        three velocities."""
+        face = self.tilt_faces()[0, 0] * self.max_tilt
+        speed, vertical = self.max_speed, self.max_vertical_speed
+        return np.array([face, face, face, face, speed, speed, vertical])
 
+    def tilt_faces(self) -> np.ndarray:
+        """Rows (4, 2) on ``(roll, pitch)`` of the octagon inscribed in the tilt limit.
 
-SOFT_ROWS = _SOFT_ROWS
+        The combined tilt ``acos(cos(phi) cos(theta))`` is at most ``max_tilt`` on the
+        octagon with vertices ``(+-T, 0)``, ``(0, +-T)`` and ``(+-a, +-a)``, ``cos(a)^2 =
+        cos(T)`` (the limit set is convex, so its chords lie inside); a box on roll and
+        pitch would allow 48 deg at 35 deg. Each face is ``|a phi +- (T - a) theta| <= a
+        T`` or the same with roll and pitch swapped.
+        """
+        t = self.max_tilt
+        a = math.acos(math.sqrt(math.cos(t)))
+        return np.array([[a, t - a], [a, a - t], [t - a, a], [t - a, -a]])
+
+    def soft_matrix(self, n_states: int) -> np.ndarray:
+        """The soft rows (7, n_states) on a state in heading coordinates: the tilt faces
+        on roll and pitch (:meth:`tilt_faces`) and the three velocities."""
+        c = np.zeros((7, n_states))
+        c[:4, 6:8] = self.tilt_faces()
+        c[4:, 3:6] = np.eye(3)
+        return c
 
 
 class ReferencePreview:

@@ -19,7 +19,7 @@ class MpcStep:
     omega: np.ndarray
     """Rotor speed command (n,) rad/s: the first planned input, clipped into the box."""
     slack: np.ndarray
-    """Allowances (N, 5) >= 0 beyond the soft limits on roll, pitch and the three
+    """Allowances (N, 7) >= 0 beyond the soft limits on the four tilt faces and the three
     velocities: ``sigma_k`` times each limit (one relative slack per step)."""
     x0: np.ndarray
     """The measured state in heading coordinates (12,), or (12 + n,) with the rotor

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 import time
+from functools import partial
 
 import casadi as ca
 import numpy as np
@@ -153,7 +154,7 @@ class NonlinearMpc:
             residuals.append(r_sqrt * (inputs[:, k] - s_ref[:, k]))
             error = state_error(xn, x_ref[:, k + 1])
             residuals.append(ca.DM(p_sqrt if k == horizon - 1 else q_sqrt) @ error)
-            c = soft_quantities(xn) / limits
+            c = soft_quantities(xn, cfg.tilt_faces()) / limits
             soft += [c - slack[k], c + slack[k]]
         if hover.lag is not None:
             a_c, a_s, _, _ = hover.lag.voltage_rows()
@@ -182,7 +183,7 @@ class NonlinearMpc:
         self._qp = ShootingQp(
             self.step,
             state_error,
-            soft_quantities,
+            partial(soft_quantities, faces=cfg.tilt_faces()),
             weights,
             cfg.weights.input,
             cfg.weights.slack,
@@ -237,15 +238,10 @@ class NonlinearMpc:
         x0 = ca.vertcat(ca.DM.zeros(3, 1), state[3:12])
         if hover.lag is not None:
             x0, x_ref = ca.vertcat(x0, s_meas), ca.horzcat(x_ref, inputs)
-        return ca.Function(
-            "nmpc_references",
-            [state, s_meas, flat, d],
-            [x0, ca.vec(x_ref.T), ca.vec(inputs[:-1, :].T)],
-            ["state", "s_meas", "rows", "d"],
-            ["x0", "x_ref", "s_ref"],
-        )
+        outputs = [x0, ca.vec(x_ref.T), ca.vec(inputs[:-1, :].T)]
+        names = (["state", "s_meas", "rows", "d"], ["x0", "x_ref", "s_ref"])
+        return ca.Function("nmpc_references", [state, s_meas, flat, d], outputs, *names)
 
-    # --------------------------------------------------------------- running
     def set_reference(self, reference) -> None:
         """Preview ``reference`` (``sample(time)``) over the horizon from now on."""
         self.preview = ReferencePreview(self.config.horizon, self.config.dt, reference)

@@ -56,7 +56,9 @@ def state_error(x, ref):
     return ca.vertcat(*error)
 
 
-def soft_quantities(x):
-    """Roll, pitch and the inertial velocity in the heading frame (5,): the soft-limited
-    quantities (as in :class:`LinearMpc`)."""
-    return ca.vertcat(x[6], x[7], rotation_inertial_from_body(x[6], x[7], 0) @ x[3:6])
+def soft_quantities(x, faces):
+    """The soft-limited quantities (7,), as in :class:`LinearMpc`: the tilt faces
+    ``faces`` (4, 2) on roll and pitch (:meth:`MpcConfig.tilt_faces`) and the inertial
+    velocity in the heading frame."""
+    heading = rotation_inertial_from_body(x[6], x[7], 0) @ x[3:6]
+    return ca.vertcat(ca.DM(faces) @ x[6:8], heading)

@@ -11,7 +11,7 @@ import scipy.linalg
 import rotoropt
 from rotoropt._frames import rotation_inertial_from_body
 from rotoropt._lmpc import LinearMpc
-from rotoropt._mpc_common import SOFT_ROWS, MpcConfig
+from rotoropt._mpc_common import MpcConfig
 from rotoropt._references import circle
 
 # Steps per control period of the local test plant (RK4 at 2 ms inside a 20 ms period).
@@ -138,7 +138,7 @@ def test_constraints_hold_in_closed_loop(crazyflie):
     solved = [step for _, _, step in log if step.status in ("solved", "solved inaccurate")]
     assert len(solved) == len(log)
     for step in solved:
-        predicted = mpc.prediction(step)[:, list(SOFT_ROWS)]
+        predicted = mpc.prediction(step) @ config.soft_matrix(mpc.n_states).T
         # The slack bounds each violation, up to the QP's primal residual (the solver
         # tolerance; the soft rows are relative to their limits); 1e-12 for rounding.
         margin = step.residual * limits + 1e-12
@@ -184,7 +184,9 @@ def test_offset_free(models, case):
     """Hummingbird (body and rotor drag) in 5 m/s wind, or 20 % heavier than its model:
     no steady-state position error while holding."""
     model = models("hummingbird")
-    mpc = LinearMpc(model)
+    # Tight QP tolerance: at OSQP's default 1e-3 the inexact QP alone leaves ~0.5 mm (the
+    # estimator is offset-free; the solver's answer is not exact).
+    mpc = LinearMpc(model, config=MpcConfig(tolerance=1e-5, time_limit=0.0))
     x0 = np.zeros(12)
     x0[2] = -2.0
     row = np.zeros(11)
