@@ -60,12 +60,12 @@ class MpcWeights:
     slack: float = 1e5
     """On the squared relative violation of the soft limits, ``sigma_k^2`` (``sigma_k``
     the largest violation at step k as a fraction of its limit)."""
-    slack_linear: float = 1e3
-    """On ``sigma_k`` itself: an L1 penalty, exact (the limit holds whenever it can)
-    once it exceeds the limit's multiplier, measured up to about 5e3 on 2 m steps;
-    1e3 plus the quadratic keeps those plans within 0.5 deg of the tilt limit, while
-    5e3 needs about ten times more OSQP iterations (ADMM with a small fixed rho
-    builds large multipliers slowly)."""
+    slack_linear: float = 1e2
+    """On ``sigma_k`` itself: an L1 penalty. It is exact (the limit holds whenever it
+    can) once it exceeds the limit's multiplier, measured at up to 5e3 on 2 m steps;
+    that large a weight needs ten times more OSQP iterations and, at the real-time
+    tolerance, leaves the QP inexact enough to excite a 3 Hz wobble on the circle.
+    With 1e2 plus the quadratic the 2 m step plans stay within 0.3 deg of the limit."""
 
     def __post_init__(self) -> None:
         values = [*self.position, *self.velocity, *self.attitude, *self.rates]

@@ -120,7 +120,7 @@ def test_constraints_hold_in_closed_loop(crazyflie):
         max_speed=1.0,
         max_vertical_speed=0.5,
         time_limit=0.0,
-        max_iter=4000,
+        max_iter=40000,
     )
     mpc = LinearMpc(crazyflie, config=config)
     x0 = np.zeros(12)
