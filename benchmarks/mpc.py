@@ -25,8 +25,25 @@ _TARGETS = {"lmpc": (0.3e-3, 1e-3), "nmpc-rti": (2e-3, None)}
 
 
 def _controllers(model):
-    yield "lmpc", "linear MPC, condensed OSQP", lambda: rotoropt.LinearMpc(model)
-    yield "nmpc-rti", "nonlinear MPC, RTI (OSQP)", lambda: rotoropt.NonlinearMpc(model)
+    # The issue states its targets for 12 states and 4 inputs; the default MPCs also predict
+    # the rotor-speed lag (12 + n states), which the plant's speed loop needs on steps.
+    lag_off = rotoropt.MpcConfig(actuator_lag=False)
+    yield (
+        "lmpc",
+        "linear MPC, 12 states (lag off)",
+        lambda: rotoropt.LinearMpc(model, config=lag_off),
+    )
+    yield "lmpc", "linear MPC, 12 + 4 states (default)", lambda: rotoropt.LinearMpc(model)
+    yield (
+        "nmpc-rti",
+        "nonlinear MPC RTI, 12 states (lag off)",
+        lambda: rotoropt.NonlinearMpc(model, config=lag_off),
+    )
+    yield (
+        "nmpc-rti",
+        "nonlinear MPC RTI, 12 + 4 states (default)",
+        lambda: rotoropt.NonlinearMpc(model),
+    )
 
 
 def run(quick: bool = False) -> dict:
@@ -59,7 +76,7 @@ def run(quick: bool = False) -> dict:
         )
     lines = [
         f"Crazyflie circle (r = 1 m, 0.2 Hz) through `rotoropt.fly` with motor dynamics, "
-        f"{duration:g} s, 50 Hz, N = 20, 12 states, 4 inputs; per control step, Python included.",
+        f"{duration:g} s, 50 Hz, N = 20, 4 inputs; per control step, Python included.",
         "",
         "| controller | steps | median (ms) | p99 (ms) | QP iterations (median) | failures "
         "| capped | RMSE (mm) | build (s) | target |",

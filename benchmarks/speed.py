@@ -72,7 +72,7 @@ def compiled_step(step: ca.Function, directory: Path) -> ca.Function:
     except ImportError:
         _codegen = None
     if _codegen is not None and hasattr(_codegen, "compile_function"):
-        return _codegen.compile_function(step, directory)
+        return _codegen.compile_function(step, directory=directory)
     generator = ca.CodeGenerator(f"{step.name()}.c")
     generator.add(step)
     source = directory / f"{step.name()}.c"
