@@ -157,16 +157,9 @@ def _findings(scenarios: list[Scenario], runs: dict) -> list[str]:
                 else f"does NOT meet the bound: {rmse / ACCEPTANCE_RMSE:.2f}x it "
                 f"({1e3 * (rmse - ACCEPTANCE_RMSE):.1f} mm over)"
             )
-            lag = run.metrics.get("lag_estimate")
-            why = (
-                ""
-                if lag is None
-                else f" First-order estimate of the PID's lag error from its gains, "
-                f"r w^3 / (att_p pos_p vel_p): {_mm(lag)} mm (see below)."
-            )
             lines.append(
                 f"- {spec.label}: RMSE {_mm(rmse)} mm over the whole flight, "
-                f"{_mm(run.metrics['steady_rmse'])} mm after the 5 s ramp; {verdict}.{why}"
+                f"{_mm(run.metrics['steady_rmse'])} mm after the 5 s ramp; {verdict}."
             )
         lines.append("")
     lines.append("**Best position RMSE per scenario:**")
@@ -273,15 +266,14 @@ def _notes() -> list[str]:
         "current reference row (position, velocity and acceleration feed-forward). On smooth "
         "references this preview, and the model-based feed-forward of attitude and inputs, "
         "is what separates sub-millimetre MPC tracking from the PID's lag.",
-        "- Why the PID lags on a circle: it feeds forward the reference velocity and "
-        "acceleration but not the jerk, so its attitude loop (bandwidth `att_p`, 1/s) "
-        "lets the thrust direction, which turns at the circle's rate `w`, lag by about "
-        "`w / att_p` rad. The position and velocity loops hold the resulting acceleration "
-        "error `r w^3 / att_p` with an error of about `r w^3 / (att_p pos_p vel_p)`. The "
-        "estimate given with each PID above is this formula evaluated with its gains (it "
-        "leaves out the derivative terms and the motor lag). The tuner's scenarios are "
-        "steps and a gust, not curves, so tuned gains need not track a circle better. A jerk "
-        "(body-rate) feed-forward in the PID is the natural remedy (not tried here).",
+        "- The PID feeds forward the reference velocity, acceleration and, through the "
+        "attitude-rate feed-forward, its jerk (estimated from successive acceleration "
+        "feed-forwards, one outer period behind; docs/closed-loop.md). What it lacks is the "
+        "preview: on a curve its remaining error is that one-period delay, on a fast curve "
+        "or at the tilt limit it cannot plan ahead as the MPCs do.",
+        "- Tuned gains come from studies/tune_pid.py, whose objective includes a circle, a "
+        "circle on a 20 % heavier plant and a steady wind besides the steps, yaw step and "
+        "gust (docs/tuning.md).",
         "- The MPCs' offset-free estimate removes constant errors (drag, the mass error) "
         "within a few tenths of a second; the PID's integrators are deliberately slow "
         "(docs/closed-loop.md) unless tuned.",

@@ -94,23 +94,6 @@ def figures_of_merit(scenario: Scenario, result, health: np.ndarray) -> dict:
     }
 
 
-def _lag_estimate(scenario: Scenario, gains: rotoropt.PidGains) -> float | None:
-    """m: first-order estimate of the PID's steady error on a circle (``None`` otherwise).
-
-    The PID feeds forward velocity and acceleration but not jerk, so its attitude loop
-    (bandwidth ``att_p``) lets the thrust direction lag the reference, which turns at
-    ``w``, by about ``w / att_p``. The acceleration error ``r w^2 (w / att_p)`` is held
-    by the position and velocity loops with an error of about
-    ``r w^3 / (att_p pos_p vel_p)``.
-    """
-    reference = scenario.reference
-    if getattr(reference, "name", "") != "circle":
-        return None
-    w = 2 * math.pi / reference.period
-    loops = gains["att_p_roll"] * gains["pos_p_x"] * gains["vel_p_x"]
-    return reference.size * w**3 / loops
-
-
 def fly_one(
     scenario: Scenario,
     spec: ControllerSpec,
@@ -163,7 +146,6 @@ def fly_one(
             timing=PID_TIMING,
             gains=gains.origin,
             gains_detail=gains.detail,
-            lag_estimate=_lag_estimate(scenario, gains.gains),
         )
     else:
         info = result.controller_info
