@@ -53,6 +53,7 @@ from ._mpc_common import (
 )
 from ._mpc_condense import condense
 from ._mpc_records import MpcStep
+from ._mpc_records import internals as mpc_internals
 from ._vehicle import Vehicle
 
 __all__ = ["LinearMpc", "MpcStep"]
@@ -389,10 +390,7 @@ class LinearMpc:
 
     def internals(self) -> dict:
         """:meth:`statistics` and the disturbance estimate, as a flat dict."""
-        out = self.statistics().to_dict()
-        for name, value in zip(("du", "dv", "dw", "dp", "dq", "dr"), self.disturbance, strict=True):
-            out[f"disturbance_{name}"] = float(value)
-        return out
+        return mpc_internals(self.statistics(), self.disturbance)
 
     def __repr__(self) -> str:
         return f"LinearMpc({self.model.vehicle.name!r}, N={self.config.horizon}, {self.rate:g} Hz)"

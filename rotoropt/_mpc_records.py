@@ -74,3 +74,12 @@ def statistics(times: list[float], iterations: list[int], failures: int, limited
         solve_time_p99=float(np.percentile(t, 99)),
         iterations_median=float(np.median(iterations)) if iterations else 0.0,
     )
+
+
+def internals(stats: MpcStatistics, disturbance) -> dict:
+    """A controller's ``internals()``: its statistics and its disturbance estimate
+    (body-axis accelerations du..dw in m/s^2, angular dp..dr in rad/s^2), as a flat dict."""
+    out = stats.to_dict()
+    for name, value in zip(("du", "dv", "dw", "dp", "dq", "dr"), disturbance, strict=True):
+        out[f"disturbance_{name}"] = float(value)
+    return out

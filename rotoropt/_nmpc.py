@@ -41,6 +41,7 @@ from ._mpc_common import (
     statistics,
     wrap_expr,
 )
+from ._mpc_records import internals as mpc_internals
 from ._nmpc_model import FLOOR, lag_step, soft_quantities, state_error
 from ._rti import ShootingQp
 from ._vehicle import Vehicle
@@ -386,10 +387,7 @@ class NonlinearMpc:
 
     def internals(self) -> dict:
         """:meth:`statistics` and the disturbance estimate, as a flat dict."""
-        out = self.statistics().to_dict()
-        for name, value in zip(("du", "dv", "dw", "dp", "dq", "dr"), self.disturbance, strict=True):
-            out[f"disturbance_{name}"] = float(value)
-        return out
+        return mpc_internals(self.statistics(), self.disturbance)
 
     def __repr__(self) -> str:
         c, name = self.config, self.model.vehicle.name

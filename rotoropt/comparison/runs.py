@@ -6,9 +6,11 @@ import math
 import time
 from dataclasses import dataclass, field
 
+import casadi as ca
 import numpy as np
 
 import rotoropt
+from rotoropt.physics import rotation_body_from_inertial
 
 from .controllers import ControllerSpec, GainsSource, time_pid_steps
 from .scenarios import Scenario
@@ -78,7 +80,9 @@ def figures_of_merit(scenario: Scenario, result, health: np.ndarray) -> dict:
     error = result.position_error
     steady = result.time >= scenario.steady_after
     yaw_error = np.angle(np.exp(1j * (result["psi"] - result["ref_yaw"])))
-    tilt = np.degrees(np.arccos(np.cos(result["phi"]) * np.cos(result["theta"])))
+    tilt = np.degrees(
+        np.arccos(np.clip(_thrust_axis_vertical(result["phi"], result["theta"]), -1, 1))
+    )
     return {
         "rmse": metrics.rmse,
         "steady_rmse": float(np.sqrt(np.mean(error[steady] ** 2))),
@@ -92,6 +96,14 @@ def figures_of_merit(scenario: Scenario, result, health: np.ndarray) -> dict:
         "max_tilt_deg": float(np.max(tilt)),
         "max_yaw_error_deg": float(np.max(np.abs(np.degrees(yaw_error)))),
     }
+
+
+def _thrust_axis_vertical(phi: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """Cosine of the tilt: the down component of body b3, entry (3, 3) of R_nb, evaluated
+    from rotoropt's own rotation matrix."""
+    p, t = ca.SX.sym("phi"), ca.SX.sym("theta")
+    entry = ca.Function("b3_down", [p, t], [rotation_body_from_inertial(p, t, 0)[2, 2]])
+    return np.asarray(entry.map(phi.size)(phi, theta), dtype=float).ravel()
 
 
 def fly_one(
