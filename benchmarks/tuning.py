@@ -1,7 +1,7 @@
 """PID tuning speed (issue 5): ``run(quick) -> dict`` and ``__main__``.
 
 A full-cascade tuning of the Crazyflie (16 decision variables: P/I/D of every loop,
-roll = pitch and north = east), 5 scenarios of 5 s at 500 Hz, ITAE, Ms <= 1.7, robust
+roll = pitch and north = east), the default scenarios of 5 s at 500 Hz, ITAE, Ms <= 1.7, robust
 off, 40 ipopt iterations at most, timed with ``time.perf_counter`` around the whole
 :func:`rotoropt.tune_pid` call:
 
@@ -29,6 +29,7 @@ sys.path.insert(0, str(ROOT))
 
 import rotoropt  # noqa: E402
 from rotoropt._tuning import tuning_problem  # noqa: E402
+from rotoropt._tuning_scenarios import default_scenarios  # noqa: E402
 
 
 def _tune(model, duration: float, max_iter: int) -> dict:
@@ -86,7 +87,8 @@ def run(quick: bool = False) -> dict:
         {"case": "warm cache", **{k: med(warm, k) for k in warm[0]}, "runs": len(warm)},
     ]
     lines = [
-        f"Crazyflie, full cascade (16 variables), 5 scenarios x {duration:g} s at 500 Hz "
+        f"Crazyflie, full cascade (16 variables), {len(default_scenarios())} scenarios x "
+        f"{duration:g} s at 500 Hz "
         f"(Heun physics, motor dynamics), ITAE, Ms <= 1.7, at most {max_iter} ipopt "
         "iterations (limited-memory Hessian). Wall time of the whole `tune_pid` call, median "
         "of the runs; setup = wall - ipopt time (trim, linearisation, building, generating "
@@ -105,7 +107,8 @@ def run(quick: bool = False) -> dict:
         )
     lines += [
         "",
-        f"One evaluation of the 5 scenarios: {statistics.median(evals) * 1e3:.1f} ms; with "
+        f"One evaluation of the {len(default_scenarios())} scenarios: "
+        f"{statistics.median(evals) * 1e3:.1f} ms; with "
         f"the reverse-mode gradient: {statistics.median(grads) * 1e3:.1f} ms (median of 5).",
     ]
     return {
