@@ -14,7 +14,6 @@ import math
 import warnings
 from typing import Literal
 
-import casadi as ca
 import control
 import numpy as np
 
@@ -107,32 +106,30 @@ def linearize(
 
 
 def _jacobians(model: Model, trim: Trim, inputs: str):
-    sym, n = model.symbol, model.n_rotors
-    wind = ca.DM(trim.wind)
     if inputs == "voltage":
-        x, u = sym.sym("x", 12 + n), sym.sym("v", n)
-        xdot = model.dynamics_motors_wind(x, u, wind)
-        x0, u0 = trim.x_motors, trim.voltage
+        f, x0, u0 = model.dynamics_motors_wind_jacobian, trim.x_motors, trim.voltage
         states, names = model.motor_state_names, model.voltage_names
     elif inputs in ("rotor_speed", "wrench"):
-        x = sym.sym("x", 12)
-        x0, states = trim.state, model.state_names
-        if inputs == "rotor_speed":
-            u, u0, names = sym.sym("omega", n), trim.rotor_speed, model.rotor_speed_names
-            omega = u
-        else:
-            allocation = model.allocation
-            squared0 = trim.rotor_speed**2
-            u, u0, names = sym.sym("D", 4), allocation @ squared0, WRENCH_NAMES
-            omega = ca.sqrt(ca.DM(squared0) + ca.DM(np.linalg.pinv(allocation)) @ (u - u0))
-        xdot = model.dynamics_wind(x, omega, wind)
+        f, x0, u0 = model.dynamics_wind_jacobian, trim.state, trim.rotor_speed
+        states, names = model.state_names, model.rotor_speed_names
     else:
         raise ValueError(
             f"inputs = {inputs!r}: choose 'rotor_speed', 'voltage' (motor dynamics) or 'wrench'"
         )
-    f = ca.Function("linearise", [x, u], [ca.jacobian(xdot, x), ca.jacobian(xdot, u), xdot])
-    a, b, rate = (np.asarray(v, dtype=float) for v in f(x0, u0))
-    return a, b, states, names, rate.ravel()
+    a, b, rate = (np.asarray(v, dtype=float) for v in f(x0, u0, np.asarray(trim.wind, float)))
+    rate = rate.ravel()
+    if inputs == "wrench":
+        omega = np.asarray(trim.rotor_speed, dtype=float)
+        if np.any(omega <= 0):
+            raise ValueError(
+                f"rotor speeds {omega.tolist()} rad/s: a stopped rotor has no wrench "
+                "linearisation (Omega = sqrt(Omega^2) is not differentiable at 0); use "
+                "inputs='rotor_speed'"
+            )
+        # Omega = sqrt(Omega_0^2 + A^+ (D - D_0)) about the trim: dOmega/dD = A^+ / (2 Omega_0).
+        b = b @ (np.linalg.pinv(model.allocation) / (2 * omega[:, None]))
+        names = WRENCH_NAMES
+    return a, b, states, names, rate
 
 
 def _check_equilibrium(model: Model, trim: Trim, rate: np.ndarray, names) -> None:

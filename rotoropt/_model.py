@@ -6,7 +6,9 @@ evaluates these Functions; nothing else computes the vehicle's physics.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from functools import cached_property
+from typing import TypeVar
 
 import casadi as ca
 import numpy as np
@@ -21,6 +23,8 @@ from ._rotor_geometry import allocation_matrix, rotor_position
 from ._vehicle import Vehicle
 
 __all__ = ["Model"]
+
+T = TypeVar("T")
 
 # Reference speed for the static coefficients of blade-element rotors; at zero inflow
 # their thrust scales exactly with Omega^2, so any positive speed gives the same ratio.
@@ -128,6 +132,30 @@ class Model:
     def rotor_positions(self) -> np.ndarray:
         """Rotor positions (n, 3) in body axes, m."""
         return np.asarray(self._positions_fun(self.parameters.values), dtype=float).T
+
+    def derived(self, key: str, build: Callable[[], T]) -> T:
+        """An object that a later layer builds from this model alone (a trimmer, say),
+        built on first use and kept with the model so repeated calls do not rebuild it.
+
+        ``build`` must depend on nothing but the model and ``key``, and the object must
+        not change between uses, so that reusing it never changes a result.
+        """
+        store = self.__dict__.setdefault("_derived", {})
+        if key not in store:
+            store[key] = build()
+        return store[key]
+
+    @cached_property
+    def dynamics_wind_jacobian(self) -> ca.Function:
+        """Exact Jacobians of :attr:`dynamics_wind`, built once:
+        ``(x[12], omega[n], wind[3]) -> (A = dxdot/dx, B = dxdot/domega, xdot)``."""
+        return _jacobian_function(self.dynamics_wind)
+
+    @cached_property
+    def dynamics_motors_wind_jacobian(self) -> ca.Function:
+        """Exact Jacobians of :attr:`dynamics_motors_wind`, built once:
+        ``(x[12+n], v[n], wind[3]) -> (A = dxdot/dx, B = dxdot/dv, xdot)``."""
+        return _jacobian_function(self.dynamics_motors_wind)
 
     def _nominal(self, field: str) -> np.ndarray:
         values = self.parameters.values
@@ -332,3 +360,17 @@ class Model:
     def __repr__(self) -> str:
         kind = "blade-element" if self._bemt else "quadratic"
         return f"Model({self.vehicle.name!r}, {self.n_rotors} rotors, {kind} propellers)"
+
+
+def _jacobian_function(f: ca.Function) -> ca.Function:
+    """``f(x, u, wind) -> xdot`` as ``(x, u, wind) -> (dxdot/dx, dxdot/du, xdot)``."""
+    sym = ca.MX if f.is_a("MXFunction") else ca.SX
+    x, u, wind = (sym.sym(f.name_in(k), f.sparsity_in(k)) for k in range(3))
+    xdot = f(x, u, wind)
+    return ca.Function(
+        f"{f.name()}_jacobian",
+        [x, u, wind],
+        [ca.jacobian(xdot, x), ca.jacobian(xdot, u), xdot],
+        [f.name_in(0), f.name_in(1), f.name_in(2)],
+        ["A", "B", "xdot"],
+    )

@@ -360,7 +360,8 @@ def trim(
         trimmer = vehicle_or_model
     else:
         model = vehicle_or_model if isinstance(vehicle_or_model, Model) else Model(vehicle_or_model)
-        trimmer = Trimmer(model)
+        # The problems are built once per model; Trimmer.solve keeps no state between solves.
+        trimmer = model.derived("trimmer", lambda: Trimmer(model))
     condition = FlightCondition(
         yaw=heading if yaw is None else float(yaw),
         climb=float(climb),

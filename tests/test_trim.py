@@ -213,3 +213,16 @@ def test_to_dict_keys_and_result_is_frozen(models):
     assert point.x_motors.shape == (16,)
     with pytest.raises(dataclasses.FrozenInstanceError):
         point.power = 0.0
+
+
+def test_repeated_trims_reuse_the_problems_and_give_the_same_answer():
+    """trim(model) builds its CasADi problems once per model (Model.derived); the second
+    call must return exactly the first call's numbers, whatever was solved in between."""
+    model = rotoropt.Model(rotoropt.load_vehicle("hexacopter"))
+    first = rotoropt.trim(model, forward=3.0)
+    trimmer = model.derived("trimmer", lambda: None)
+    rotoropt.trim(model, climb=1.0)
+    again = rotoropt.trim(model, forward=3.0)
+    assert model.derived("trimmer", lambda: None) is trimmer
+    np.testing.assert_array_equal(again.state, first.state)
+    np.testing.assert_array_equal(again.rotor_speed, first.rotor_speed)
