@@ -42,6 +42,7 @@ def _stats(work: float, times: list[float]) -> dict:
 def _kernel(loop, function, periods: int, model, gains):
     """The whole flight as one mapaccum call (what fly() does per chunk)."""
     from rotoropt._allocation import hover_rotor_speeds
+    from rotoropt._fast_call import evaluate
     from rotoropt._fly import initial_controller_state, initial_state
 
     run = function.mapaccum("bench", periods, 3)
@@ -63,12 +64,13 @@ def _kernel(loop, function, periods: int, model, gains):
         np.ones(model.n_rotors),
         np.zeros(12 * loop.inner_per_outer),
     )
-    return lambda: run(*args)
+    return lambda: evaluate(run, *args)
 
 
 def _batch(loop, function, periods: int, count: int, model, gains):
     from rotoropt._allocation import hover_rotor_speeds
     from rotoropt._fly import initial_controller_state, initial_state
+    from rotoropt._fast_call import evaluate
     from rotoropt._fly_batch import _batched
 
     batch = _batched(loop, function, periods, count, 2)
@@ -92,7 +94,7 @@ def _batch(loop, function, periods: int, count: int, model, gains):
         np.ones((model.n_rotors, count)),
         np.zeros((12 * loop.inner_per_outer, count)),
     )
-    return lambda: batch(*args)
+    return lambda: evaluate(batch, *args)
 
 
 def run(quick: bool = False) -> dict:

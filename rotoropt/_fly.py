@@ -20,6 +20,7 @@ from ._allocation import hover_rotor_speeds
 from ._closed_loop import ClosedLoop, integrator
 from ._codegen import compile_function
 from ._errors import SimulationError
+from ._fast_call import BoundFunction
 from ._flight_result import FlightResult
 from ._frames import rotation_inertial_from_body
 from ._gains import PidGains, default_gains
@@ -277,12 +278,14 @@ def _fly_pid(model, reference, gains, disturbances, duration, dt, motors, x0, co
     function = runner(loop, "period", lambda: loop.period, compiled)
     chunk = max(1, int(round(_CHUNK_SECONDS / loop.period_time)))
     logs = []
+    bound: dict[int, BoundFunction] = {}  # per call: a BoundFunction's buffers are not shared
     g, pc = gains.vector(), model.parameters.values
     for start in range(0, periods, chunk):
         count = min(chunk, periods - start)
         cols = slice(start, start + count)
-        run = _mapaccum(function, count, loop, "period")
-        out = run(
+        if count not in bound:
+            bound[count] = BoundFunction(_mapaccum(function, count, loop, "period"))
+        out = bound[count](
             x,
             xc,
             totals,
@@ -294,16 +297,14 @@ def _fly_pid(model, reference, gains, disturbances, duration, dt, motors, x0, co
             per_period["health"][:, cols],
             per_period["noise"][:, cols],
         )
-        log = np.asarray(out[3], dtype=float)
+        log = out[3].copy()
         logs.append(log)
         bad = first_bad_row(log[: loop.sizes.nx].T)
         if bad is not None:
             states = np.vstack([x, log[: loop.sizes.nx].T])
             offset = start * k_steps
             raise_diverged(model.vehicle.name, time[offset:], states, bad[0] + 1, bad[1])
-        x = np.asarray(out[0], dtype=float)[:, -1]
-        xc = np.asarray(out[1], dtype=float)[:, -1]
-        totals = np.asarray(out[2], dtype=float)[:, -1]
+        x, xc, totals = (out[k][:, -1].copy() for k in range(3))
     log = np.hstack(logs).T  # (steps, rows)
     layout = loop.log_layout()
     values = _held(log[:, layout["internals"]])

@@ -11,12 +11,17 @@ import casadi as ca
 import numpy as np
 
 from ._allocation import hover_rotor_speeds
+from ._fast_call import BoundFunction
 from ._flight_result import BatchResult
 from ._gains import PidGains, default_gains
 
 __all__ = ["fly_batch"]
 
 _CHUNK_SECONDS = 1.0
+_CHUNK_COLUMNS = 20_000
+"""Flight-periods per call at most: bounds the buffers (about 2 kB per flight-period)
+to tens of MB however many flights; the speed barely depends on it (measured from 2 to
+100 periods per call for 1,000 flights)."""
 
 
 def _as_list(value, name: str) -> list:
@@ -162,16 +167,18 @@ def fly_batch(
         pc_cols.append(model.parameters.values)
 
     period = runner(loop, "period", lambda: loop.period, compiled)
-    chunk = max(1, int(round(_CHUNK_SECONDS / loop.period_time)))
+    chunk = max(1, min(int(round(_CHUNK_SECONDS / loop.period_time)), _CHUNK_COLUMNS // count))
     states = [np.array(x).T]
     totals_hist = [np.zeros((2, count))]
     x_now, xc_now, tot_now = np.array(x).T, np.array(xc).T, np.zeros((2, count))
     g_all, pc_all = np.array(gains_cols).T, np.array(pc_cols).T
+    bound: dict[int, BoundFunction] = {}  # per call: a BoundFunction's buffers are not shared
     for start in range(0, periods, chunk):
         n_per = min(chunk, periods - start)
-        batch = _batched(loop, period, n_per, count, threads)
+        if n_per not in bound:
+            bound[n_per] = BoundFunction(_batched(loop, period, n_per, count, threads))
         cols = slice(start, start + n_per)
-        out = batch(
+        out = bound[n_per](
             x_now,
             xc_now,
             tot_now,
@@ -223,8 +230,8 @@ def _stack(arrays: list[np.ndarray], cols: slice) -> np.ndarray:
 
 
 def _split(matrix, count: int, periods: int) -> np.ndarray:
-    """(rows, periods * count) period-major output -> (rows, count, periods)."""
-    a = np.asarray(matrix, dtype=float)
+    """(rows, periods * count) period-major output -> (rows, count, periods), a copy."""
+    a = np.array(matrix, dtype=float)
     return a.reshape(a.shape[0], periods, count).transpose(0, 2, 1)
 
 
