@@ -68,12 +68,16 @@ def _kernel(loop, function, periods: int, model, gains):
 
 
 def _batch(loop, function, periods: int, count: int, model, gains):
+    """A 1 m step for ``count`` flights with dispersed masses, run as ``fly_batch`` runs
+    it: chunks of ``_batched`` (mapaccum over periods, mapped over flights, 2 threads)
+    called through bound buffers, the states carried from chunk to chunk."""
     from rotoropt._allocation import hover_rotor_speeds
+    from rotoropt._fast_call import BoundFunction
     from rotoropt._fly import initial_controller_state, initial_state
-    from rotoropt._fast_call import evaluate
-    from rotoropt._fly_batch import _batched
+    from rotoropt._fly_batch import _CHUNK_COLUMNS, _batched
 
-    batch = _batched(loop, function, periods, count, 2)
+    chunk = max(1, min(periods, _CHUNK_COLUMNS // count))
+    batch = BoundFunction(_batched(loop, function, chunk, count, 2))
     row = np.zeros(11)
     x = initial_state(model, None, row, loop.motors)
     xc = initial_controller_state(loop, x, row, hover_rotor_speeds(model))
@@ -81,20 +85,43 @@ def _batch(loop, function, periods: int, count: int, model, gains):
     p = np.tile(model.parameters.values[:, None], (1, count))
     p[0] *= 1 + 0.1 * rng.uniform(-1, 1, count)  # mass dispersion, constant in time
     ref = np.zeros((11, count))
-    ref[0] = 1.0  # a 1 m step (constant inputs are passed once per flight, as fly_batch does)
-    args = (
-        np.tile(x[:, None], (1, count)),
-        np.tile(xc[:, None], (1, count)),
-        np.zeros((2, count)),
-        ref,
-        np.tile(gains.vector()[:, None], (1, count)),
-        p,
-        np.tile(model.parameters.values[:, None], (1, count)),
-        np.zeros((3 * loop.steps, count)),
-        np.ones((model.n_rotors, count)),
-        np.zeros((12 * loop.inner_per_outer, count)),
+    ref[0] = 1.0  # a 1 m step
+
+    def per_period(a):  # (rows, count) -> flight-major (rows, count * chunk)
+        return np.repeat(a, chunk, axis=1)
+
+    start = (np.tile(x[:, None], (1, count)), np.tile(xc[:, None], (1, count)))
+    inputs = (
+        per_period(ref),
+        per_period(np.tile(gains.vector()[:, None], (1, count))),
+        per_period(p),
+        per_period(np.tile(model.parameters.values[:, None], (1, count))),
+        np.zeros((3 * loop.steps, count * chunk)),
+        np.ones((model.n_rotors, count * chunk)),
+        np.zeros((12 * loop.inner_per_outer, count * chunk)),
     )
-    return lambda: evaluate(batch, *args)
+
+    def run():
+        x_now, xc_now, tot_now = *start, np.zeros((2, count))
+        for _ in range(periods // chunk):
+            out = batch(x_now, xc_now, tot_now, *inputs)
+            last = np.arange(count) * chunk + chunk - 1
+            x_now, xc_now, tot_now = (out[k][:, last] for k in range(3))
+
+    return run
+
+
+def _fly_batch(model, count: int, seconds: float):
+    """End to end: ``rotoropt.fly_batch`` over ``count`` mass-dispersed plants."""
+    import rotoropt
+    from rotoropt.references import step
+
+    rng = np.random.default_rng(0)
+    plants = np.tile(model.parameters.values, (count, 1))
+    plants[:, 0] *= 1 + 0.1 * rng.uniform(-1, 1, count)
+    return lambda: rotoropt.fly_batch(
+        model, step((1.0, 0, 0)), parameters=plants, duration=seconds, compiled=True
+    )
 
 
 def run(quick: bool = False) -> dict:
@@ -147,6 +174,9 @@ def run(quick: bool = False) -> dict:
         f = lambda c=compiled: rotoropt.fly(model, step((1, 0, 0)), duration=seconds, compiled=c)  # noqa: E731
         fly_times[compiled] = _stats(seconds / 1e-3, _timed(f, repeats))
     results["fly"] = fly_times
+    results["fly_batch"] = _stats(
+        count * 1.0 / 1e-3, _timed(_fly_batch(model, count, 1.0), max(2, repeats // 2))
+    )
     results["load"] = (load_start, os.getloadavg()[0])
     markdown = _markdown(results, quick, count, seconds)
     return {"markdown": markdown, "results": results}
@@ -192,7 +222,9 @@ def _markdown(results: dict, quick: bool, count: int, seconds: float) -> list[st
     lines += [
         "",
         f"End to end, `rotoropt.fly(..., duration={seconds:g})` with sampling and result assembly: "
-        f"SX VM {_fmt(fly_times[False])} steps/s, compiled {_fmt(fly_times[True])} steps/s.",
+        f"SX VM {_fmt(fly_times[False])} steps/s, compiled {_fmt(fly_times[True])} steps/s. "
+        f"`rotoropt.fly_batch` of {count} mass-dispersed flights of 1 s, with sampling and "
+        f"result assembly: {_fmt(results['fly_batch'], TARGETS['batch'])} vehicle-steps/s.",
         "",
         "Heun is the default physics step: at dt = 1 ms it differs from a 20-substep RK4 "
         "solution by < 3e-7 m in position over a 6 s circle (RK3: < 6e-9 m, RK4: < 5e-10 m), "

@@ -11,6 +11,7 @@ import casadi as ca
 import numpy as np
 
 from ._allocation import hover_rotor_speeds
+from ._disturbances import Disturbances
 from ._fast_call import BoundFunction
 from ._flight_result import BatchResult
 from ._gains import PidGains, default_gains
@@ -81,7 +82,6 @@ def fly_batch(
         raise_diverged,
         resolve_model,
         runner,
-        sample_inputs,
         start_row,
     )
     from ._simulate import first_bad_row
@@ -123,81 +123,102 @@ def fly_batch(
     def pick(items, b):
         return items[b] if len(items) > 1 else items[0]
 
-    gain_list = []
-    for b in range(count):
+    # Flights share models, references and default gains: work each out once.
+    defaults: dict[int, PidGains] = {}
+    ref_samples: dict[int, np.ndarray] = {}
+    initial: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+
+    def gains_of(b: int) -> PidGains:
         g = pick(lists["gains"], b)
-        gain_list.append(g if g is not None else default_gains(pick(models, b), dt=dt))
+        if g is not None:
+            return g
+        model = pick(models, b)
+        if id(model) not in defaults:
+            defaults[id(model)] = default_gains(model, dt=dt)
+        return defaults[id(model)]
+
+    gain_list = [gains_of(b) for b in range(count)]
     rates = {(g.outer_rate, g.inner_rate) for g in gain_list}
     if len(rates) > 1:
         raise ValueError(f"fly_batch: all gains must share the loop rates, got {sorted(rates)}")
     loop = loop_for(first, gain_list[0], dt, motors, log=False, tableau=integrator)
     periods = max(1, int(round(duration / loop.period_time)))
     k_steps, steps = loop.steps, periods * loop.steps
+    time = np.arange(steps + 1) * dt
     starts = np.arange(periods) * k_steps
     inner = np.arange(loop.inner_per_outer) * loop.steps_per_inner
     noise_rows = (starts[:, None] + inner[None, :]).ravel()
+    if plant_params is not None and plant_params.shape[1] != first.parameters.values.size:
+        raise ValueError(
+            f"parameters rows have {plant_params.shape[1]} entries; {first.vehicle.name} has "
+            f"{first.parameters.values.size} (Model.parameters.names)"
+        )
 
     x, xc, inputs, refs = [], [], {k: [] for k in ("ref", "p", "wind", "health", "noise")}, []
-    gains_cols, pc_cols = [], []
     for b in range(count):
         model, reference = pick(models, b), pick(lists["references"], b)
         layout = model.parameters
         if plant_params is not None:
-            row = pick(list(plant_params), b)
-            if row.shape != layout.values.shape:
-                raise ValueError(
-                    f"parameters rows have {row.size} entries; {model.vehicle.name} has "
-                    f"{layout.values.size} (Model.parameters.names)"
-                )
+            row = plant_params[b] if len(plant_params) > 1 else plant_params[0]
             layout = dataclasses.replace(layout, values=row)
-        time, ref, dist = _sample(
-            model, reference, pick(lists["disturbances"], b), steps, dt, layout, sample_inputs
-        )
-        row0 = start_row(reference, ref[0])
-        x_b = initial_state(model, None, row0, motors)
-        x.append(x_b)
-        xc.append(initial_controller_state(loop, x_b, row0, hover_rotor_speeds(model)))
+        if id(reference) not in ref_samples:
+            ref_samples[id(reference)] = np.asarray(reference.sample(time).as_array(), float)
+        ref = ref_samples[id(reference)]
+        dist = (pick(lists["disturbances"], b) or Disturbances()).sample(time[:-1], layout)
+        start_key = (id(model), id(reference))
+        if start_key not in initial:
+            row0 = start_row(reference, ref[0])
+            x_b = initial_state(model, None, row0, motors)
+            initial[start_key] = (
+                x_b,
+                initial_controller_state(loop, x_b, row0, hover_rotor_speeds(model)),
+            )
+        x.append(initial[start_key][0])
+        xc.append(initial[start_key][1])
         refs.append(ref[np.append(starts, steps)])
         inputs["ref"].append(ref[starts].T)
         inputs["p"].append(dist.parameters[starts].T)
         inputs["wind"].append(dist.wind.reshape(periods, 3 * k_steps).T)
         inputs["health"].append(dist.rotor_health[starts].T)
         inputs["noise"].append(dist.noise[noise_rows].reshape(periods, 12 * loop.inner_per_outer).T)
-        gains_cols.append(gain_list[b].vector())
-        pc_cols.append(model.parameters.values)
+    blocks = {k: np.stack(v, axis=1) for k, v in inputs.items()}  # (rows, count, periods)
 
     period = runner(loop, "period", lambda: loop.period, compiled)
     chunk = max(1, min(int(round(_CHUNK_SECONDS / loop.period_time)), _CHUNK_COLUMNS // count))
     states = [np.array(x).T]
     totals_hist = [np.zeros((2, count))]
     x_now, xc_now, tot_now = np.array(x).T, np.array(xc).T, np.zeros((2, count))
-    g_all, pc_all = np.array(gains_cols).T, np.array(pc_cols).T
+    g_all = np.array([g.vector() for g in gain_list]).T
+    pc_all = np.array([pick(models, b).parameters.values for b in range(count)]).T
+    repeated: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     bound: dict[int, BoundFunction] = {}  # per call: a BoundFunction's buffers are not shared
     for start in range(0, periods, chunk):
         n_per = min(chunk, periods - start)
         if n_per not in bound:
             bound[n_per] = BoundFunction(_batched(loop, period, n_per, count, threads))
+            repeated[n_per] = (np.repeat(g_all, n_per, axis=1), np.repeat(pc_all, n_per, axis=1))
         cols = slice(start, start + n_per)
         out = bound[n_per](
             x_now,
             xc_now,
             tot_now,
-            _stack(inputs["ref"], cols),
-            g_all,
-            _stack(inputs["p"], cols),
-            pc_all,
-            _stack(inputs["wind"], cols),
-            _stack(inputs["health"], cols),
-            _stack(inputs["noise"], cols),
+            _columns(blocks["ref"], cols),
+            repeated[n_per][0],
+            _columns(blocks["p"], cols),
+            repeated[n_per][1],
+            _columns(blocks["wind"], cols),
+            _columns(blocks["health"], cols),
+            _columns(blocks["noise"], cols),
         )
         xs, xcs, tots = (_split(out[k], count, n_per) for k in range(3))
-        for b in range(count):
-            bad = first_bad_row(xs[:, b, :].T)
-            if bad is not None:
-                history = np.vstack([x_now[:, b], xs[:, b, :].T])
-                t = (start + np.arange(n_per + 1)) * loop.period_time
-                name = f"{pick(models, b).vehicle.name} (flight {b})"
-                raise_diverged(name, t, history, bad[0] + 1, bad[1])
+        # Flight-major rows: the first bad row belongs to the lowest-numbered bad flight.
+        bad = first_bad_row(xs.transpose(1, 2, 0).reshape(count * n_per, -1))
+        if bad is not None:
+            b, k = divmod(bad[0], n_per)
+            history = np.vstack([x_now[:, b], xs[:, b, :].T])
+            t = (start + np.arange(n_per + 1)) * loop.period_time
+            name = f"{pick(models, b).vehicle.name} (flight {b})"
+            raise_diverged(name, t, history, k + 1, bad[1])
         states.append(xs)
         totals_hist.append(tots)
         x_now, xc_now, tot_now = xs[:, :, -1], xcs[:, :, -1], tots[:, :, -1]
@@ -217,43 +238,32 @@ def fly_batch(
     )
 
 
-def _stack(arrays: list[np.ndarray], cols: slice) -> np.ndarray:
-    """Per-flight (rows, periods) inputs -> (rows, periods * count), period-major columns.
-
-    Inputs constant over the chunk are passed once per flight, (rows, count), and
-    ``mapaccum`` repeats them: far less data to copy into CasADi for long batches.
-    """
-    if all(np.all(a[:, cols] == a[:, cols.start : cols.start + 1]) for a in arrays):
-        return np.stack([a[:, cols.start] for a in arrays], axis=1)
-    block = np.stack([a[:, cols] for a in arrays], axis=2)
-    return block.reshape(block.shape[0], -1)
+def _columns(block: np.ndarray, cols: slice) -> np.ndarray:
+    """(rows, count, periods) per-flight inputs -> the chunk's flight-major
+    (rows, count * n_per) columns, as :func:`_batched` reads them."""
+    return block[:, :, cols].reshape(block.shape[0], -1)
 
 
 def _split(matrix, count: int, periods: int) -> np.ndarray:
-    """(rows, periods * count) period-major output -> (rows, count, periods), a copy."""
+    """(rows, count * periods) flight-major output -> (rows, count, periods), a copy."""
     a = np.array(matrix, dtype=float)
-    return a.reshape(a.shape[0], periods, count).transpose(0, 2, 1)
-
-
-def _sample(model, reference, disturbances, steps, dt, layout, sample_inputs):
-    from ._disturbances import Disturbances
-
-    time = np.arange(steps + 1) * dt
-    ref = np.asarray(reference.sample(time).as_array(), dtype=float)
-    dist = (disturbances or Disturbances()).sample(time[:-1], layout)
-    del sample_inputs
-    return time, ref, dist
+    return a.reshape(a.shape[0], count, periods)
 
 
 def _batched(loop, period: ca.Function, periods: int, count: int, threads: int) -> ca.Function:
-    """The period mapped over ``count`` flights (threads), then iterated ``periods`` times."""
+    """``periods`` periods of one flight (``mapaccum``), mapped over ``count`` flights.
+
+    Inputs and outputs are flight-major: column ``b * periods + k`` is flight ``b`` at
+    period ``k`` (the accumulated inputs, x, xc and totals, have one column per flight).
+    Mapping the time loop, rather than iterating a mapped period, keeps each flight's
+    state in cache and builds in a fraction of a second for thousands of flights (the
+    other order took 1.3 s to build for 1,000).
+    """
     store = loop.__dict__.setdefault("_batched", {})
     key = (id(period), periods, count, threads)
     if key not in store:
-        mapped = (
-            period.map(count, "thread", threads)
-            if count > 1 and threads > 1
-            else (period.map(count) if count > 1 else period)
-        )
-        store[key] = (period, mapped.mapaccum(f"{period.name()}_b{count}_x{periods}", periods, 3))
+        run = period.mapaccum(f"{period.name()}_x{periods}", periods, 3)
+        if count > 1:
+            run = run.map(count, "thread", threads) if threads > 1 else run.map(count)
+        store[key] = (period, run)
     return store[key][1]

@@ -225,6 +225,38 @@ def test_batch_equals_single_flights_and_monte_carlo(models):
     assert len(dispersed.metrics()) == 8
 
 
+def test_batch_over_several_chunks_with_time_varying_inputs(models, monkeypatch):
+    # Chunks of 7 periods (and a remainder of 3): each chunk must pick up every input at
+    # the right flight and period and carry the states on. Gust, rotor fault and noise vary
+    # in time and differ per flight, so a mixed-up column shows as a different path.
+    import rotoropt._fly_batch as batch_module
+
+    monkeypatch.setattr(batch_module, "_CHUNK_COLUMNS", 3 * 7)
+    model = models("hummingbird")
+    disturbances = [
+        Disturbances(gust=rotoropt.Gust(amplitude=(3.0, 0, 0), start=0.05, duration=0.1)),
+        Disturbances(faults=RotorFault(rotor=2, at=0.12, effectiveness=0.8)),
+        Disturbances(noise=rotoropt.SensorNoise(position=1e-3), seed=3),
+    ]
+    references = [step((1.0, 0, 0)), hold(), circle(0.5, 3.0)]
+    batch = fly_batch(model, references, disturbances=disturbances, duration=0.17, compiled=False)
+    assert batch.state.shape == (3, 18, 16)
+    for b in range(3):
+        single = _fly(model, references[b], disturbances=disturbances[b], duration=0.17)
+        # Same Function, same inputs: identical to rounding (1e-12 m).
+        np.testing.assert_allclose(batch.state[b], single.state[::10], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(batch.energy[b, -1], single.energy[-1], rtol=1e-12)
+
+
+def test_batch_names_the_flight_that_diverges(models):
+    model = models("hummingbird")
+    plants = np.tile(model.parameters.values, (3, 1))
+    # A negative pitch inertia turns the pitch-rate loop into positive feedback.
+    plants[1, model.parameters.index("I_yy")] *= -1.0
+    with pytest.raises(SimulationError, match=r"hummingbird \(flight 1\) stopped at t = "):
+        fly_batch(model, step((1.0, 0, 0)), parameters=plants, duration=5.0, compiled=False)
+
+
 def test_batch_rejects_mixed_structures(models):
     with pytest.raises(ValueError, match="differs in structure"):
         fly_batch(
