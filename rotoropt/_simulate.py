@@ -10,6 +10,7 @@ import casadi as ca
 import numpy as np
 
 from ._errors import GimbalLockError, SimulationError
+from ._fast_call import evaluate
 from ._integrators import RK4, ButcherTableau, explicit_rk_step
 from ._model import Model
 from ._vehicle import Vehicle
@@ -172,7 +173,7 @@ def simulate(
     run = step.mapaccum("run", steps)
     wind_col = np.asarray(wind, dtype=float).reshape(3, 1)
     try:
-        trajectory = np.asarray(run(x0, u[:-1].T, np.tile(wind_col, (1, steps))), dtype=float).T
+        trajectory = evaluate(run, x0, u[:-1].T, wind_col)[0].T
     except RuntimeError as error:
         raise SimulationError(_evaluation_failure(model, error)) from error
     states = np.vstack([x0, trajectory])
