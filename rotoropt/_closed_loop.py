@@ -15,13 +15,16 @@ held for ``steps`` physics steps, for controllers written in Python.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass
 from functools import cached_property
+from typing import TypeVar
 
 import casadi as ca
 
 from ._gains import GAIN_NAMES, PidGains
 from ._integrators import EULER, HEUN, RK3, RK4, ButcherTableau, explicit_rk_step
+from ._memo import derived
 from ._model import Model
 from ._motor import steady_state_speed
 from ._pid import (
@@ -43,6 +46,8 @@ LOG_COLUMNS = ("state", "voltage", "current", "power", "omega_cmd", "saturated",
 """Groups of rows of the per-step log, in order."""
 
 _OPTIONS = {"cse": True}
+
+T = TypeVar("T")
 
 
 _TABLEAUS = {t.name: t for t in (EULER, HEUN, RK3, RK4)}
@@ -306,9 +311,9 @@ class ClosedLoop:
         ``(x, omega_cmd[n], motor_gain, p, p_ctrl, wind[3 steps]) -> (x_next, log)``, the
         log (rows of :meth:`plant_log_layout`, steps).
         """
-        store = self.__dict__.setdefault("_plant_periods", {})
-        if steps in store:
-            return store[steps]
+        return self.derived(("plant_period", steps), lambda: self._plant_period(steps))
+
+    def _plant_period(self, steps: int) -> ca.Function:
         sym, s = self.model.symbol, self.sizes
         x_in = sym.sym("x", s.nx)
         omega_cmd = sym.sym("omega_cmd", s.n_rotors)
@@ -322,7 +327,7 @@ class ClosedLoop:
                 x, omega_cmd, gain, wind[3 * k : 3 * k + 3], p, pc
             )
             columns.append(ca.vertcat(x, volts, current, power, omega_cmd))
-        store[steps] = ca.Function(
+        return ca.Function(
             self._name(f"plant_x{steps}"),
             [x_in, omega_cmd, gain, p, pc, wind],
             [x, ca.horzcat(*columns)],
@@ -330,7 +335,15 @@ class ClosedLoop:
             ["x_next", "log"],
             _OPTIONS,
         )
-        return store[steps]
+
+    def derived(self, key: Hashable, build: Callable[[], T]) -> T:
+        """An object built from this loop alone (a mapped or compiled form of one of its
+        Functions), built on first use of ``key`` and kept with the loop.
+
+        ``build`` must depend on nothing but the loop and ``key``; reusing the object
+        never changes a result.
+        """
+        return derived(self, key, build)
 
     def _name(self, kind: str) -> str:
         kind = f"{kind}_{self.model.n_rotors}r_{'motors' if self.motors else 'ideal'}"

@@ -87,31 +87,31 @@ def loop_for(
 
 
 def runner(loop: ClosedLoop, function_key: str, build, compiled: bool | None):
-    """A Function of the loop, compiled when asked/possible; cached on the loop."""
-    store = loop.__dict__.setdefault("_runners", {})
-    key = (function_key, compiled)
-    if key not in store:
+    """A Function of the loop, compiled when asked/possible; kept with the loop."""
+
+    def make():
         function = build()
         if compiled is not False and loop.model.symbol is ca.SX:
             library = compile_function(function)
             if library is None and compiled:
                 raise RuntimeError("compiled=True but no C compiler (gcc/cc or $CC) was found")
-            function = library if library is not None else function
-        elif compiled:
+            return library if library is not None else function
+        if compiled:
             raise RuntimeError(
                 f"compiled=True: {loop.model.vehicle.name} uses blade-element rotors (MX), "
                 "which are not code-generated; use compiled=False"
             )
-        store[key] = function
-    return store[key]
+        return function
+
+    return loop.derived(("runner", function_key, compiled), make)
 
 
 def _mapaccum(function: ca.Function, periods: int, loop: ClosedLoop, key: str):
-    store = loop.__dict__.setdefault("_mapaccum", {})
-    k = (key, id(function), periods)
-    if k not in store:
-        store[k] = (function, function.mapaccum(f"{function.name()}_x{periods}", periods, 3))
-    return store[k][1]
+    # The key holds the Function itself, not its id, so a freed one is never mistaken.
+    return loop.derived(
+        ("mapaccum", key, function, periods),
+        lambda: function.mapaccum(f"{function.name()}_x{periods}", periods, 3),
+    )
 
 
 def start_row(reference, row: np.ndarray) -> np.ndarray:

@@ -259,11 +259,11 @@ def _batched(loop, period: ca.Function, periods: int, count: int, threads: int) 
     state in cache and builds in a fraction of a second for thousands of flights (the
     other order took 1.3 s to build for 1,000).
     """
-    store = loop.__dict__.setdefault("_batched", {})
-    key = (id(period), periods, count, threads)
-    if key not in store:
+
+    def build():
         run = period.mapaccum(f"{period.name()}_x{periods}", periods, 3)
         if count > 1:
             run = run.map(count, "thread", threads) if threads > 1 else run.map(count)
-        store[key] = (period, run)
-    return store[key][1]
+        return run
+
+    return loop.derived(("batched", period, periods, count, threads), build)

@@ -15,6 +15,7 @@ import numpy as np
 
 from ._aero import body_drag, rotor_drag
 from ._frames import rotation_body_from_inertial
+from ._memo import derived
 from ._motor import motor_current, motor_speed_derivative, steady_state_speed, voltage_for_speed
 from ._parameters import ModelParameters, ParameterLayout, parameter_layout
 from ._propeller import bemt_rotor, quadratic_thrust, quadratic_torque
@@ -140,10 +141,7 @@ class Model:
         ``build`` must depend on nothing but the model and ``key``, and the object must
         not change between uses, so that reusing it never changes a result.
         """
-        store = self.__dict__.setdefault("_derived", {})
-        if key not in store:
-            store[key] = build()
-        return store[key]
+        return derived(self, key, build)
 
     @cached_property
     def dynamics_wind_jacobian(self) -> ca.Function:
