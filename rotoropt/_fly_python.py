@@ -10,6 +10,7 @@ import numpy as np
 
 from ._closed_loop import whole_multiple
 from ._errors import SimulationError
+from ._fast_call import BoundFunction
 from ._flight_result import FlightResult
 from ._gains import default_gains
 
@@ -41,7 +42,9 @@ def fly_python(
     periods = max(1, int(round(duration * rate)))
     time, ref, dist = sample_inputs(model, reference, disturbances, periods * steps, dt)
     x = x_start = initial_state(model, x0, start_row(reference, ref[0]), motors)
-    plant = runner(loop, f"plant_{steps}", lambda: loop.plant_period(steps), compiled)
+    plant = BoundFunction(
+        runner(loop, f"plant_{steps}", lambda: loop.plant_period(steps), compiled)
+    )
     if callable(getattr(controller, "set_reference", None)):
         controller.set_reference(reference)
     controller.reset(model, x.copy())
@@ -64,8 +67,8 @@ def fly_python(
         clipped = np.clip(command, 0.0, omega_max)
         saturated[k : k + steps] = np.any(clipped != command)
         out = plant(x, clipped, motor_gain, dist.parameters[k], pc, wind[j])
-        log = np.asarray(out[1], dtype=float)
-        x = np.asarray(out[0], dtype=float).ravel()
+        log = out[1].copy()  # the bound buffers are reused by the next call
+        x = out[0].ravel().copy()
         logs.append(log)
         if not (np.all(np.isfinite(x)) and abs(x[7]) < 1.5):
             states = np.vstack([x_start, np.hstack(logs)[: loop.sizes.nx].T])
