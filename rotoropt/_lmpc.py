@@ -24,7 +24,9 @@ the same model), soft limits on roll, pitch and the speeds relative to their
 limits, one slack ``sigma_k`` per step (an exact L1 penalty ``rho_1`` plus the
 quadratic ``rho_2``), and the speed loop's linearised voltage
 kept in its range (hard rows, always feasible). The Hessian and the constraint
-matrix are built once; each step only updates ``q``, ``l`` and ``u``.
+matrix are built once (:mod:`rotoropt._mpc_qp`); each step computes the references
+with one (compiled) CasADi call and the QP vectors with two matrix products, updates
+``q``, ``l`` and ``u`` and warm-starts from the previous answer shifted by one step.
 """
 
 from __future__ import annotations
@@ -34,9 +36,7 @@ import time
 
 import casadi as ca
 import numpy as np
-import osqp
 import scipy.linalg
-import scipy.sparse as sp
 
 from ._frames import rot_z
 from ._model import Model
@@ -51,17 +51,19 @@ from ._mpc_common import (
     statistics,
     wrap_expr,
 )
+from ._mpc_compiled import maybe_compiled
 from ._mpc_condense import condense
+from ._mpc_qp import CondensedQp
 from ._mpc_records import MpcStep
 from ._mpc_records import internals as mpc_internals
 from ._vehicle import Vehicle
 
 __all__ = ["LinearMpc", "MpcStep"]
 
-_OK = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
-_CAPPED = (osqp.SolverStatus.OSQP_MAX_ITER_REACHED, osqp.SolverStatus.OSQP_TIME_LIMIT_REACHED)
-# OSQP reads bounds at or beyond this value as infinite (OSQP_INFTY).
-_INFINITY = 1e30
+# OSQP adapts rho (a refactorisation, about 0.2 ms) only within a solve that has run this
+# many iterations: smooth steps (5 iterations from the shifted warm start) keep the
+# factorisation; hard ones (2 m steps at the tilt limit, often capped) converge faster.
+_RHO_INTERVAL = 50
 
 
 class LinearMpc:
@@ -76,6 +78,10 @@ class LinearMpc:
     reference : Reference, optional
         Trajectory to preview over the horizon (``sample(time)``); without it the
         current reference row is extrapolated with its velocity and acceleration.
+    compiled : bool, optional
+        Compile the per-step reference Function to C (cached on disk; about 6 us less
+        per step): ``None`` when a compiler is present, ``True`` to require one,
+        ``False`` for CasADi's SX virtual machine.
 
     Notes
     -----
@@ -93,6 +99,7 @@ class LinearMpc:
         *,
         config: MpcConfig | None = None,
         reference=None,
+        compiled: bool | None = None,
     ) -> None:
         model = vehicle_or_model if isinstance(vehicle_or_model, Model) else Model(vehicle_or_model)
         self.model = model
@@ -124,8 +131,9 @@ class LinearMpc:
             if config.disturbance_time_constant is None
             else 1.0 - math.exp(-config.dt / config.disturbance_time_constant)
         )
-        self._vectors = BufferedFunction(self._vector_function())
-        self._matrix = self._vector_matrix()
+        vectors, self.compiled = maybe_compiled(self._vector_function(), compiled)
+        self._vectors = BufferedFunction(vectors)
+        self._gradient, self._free = self._vector_matrices()
         self.reset()
 
     @property
@@ -162,48 +170,21 @@ class LinearMpc:
 
     def _setup_solver(self, horizon: int, n: int) -> None:
         cfg = self.config
-        n_u, n_c, n_v = n * horizon, len(self._soft), self._volt_matrix.shape[0]
-        n_s = horizon
-        hessian = sp.block_diag(
-            [sp.csc_matrix(self._hessian), cfg.weights.slack * sp.identity(n_s)], format="csc"
+        volt_bounds = self._volt_bounds if self.hover.lag is not None else None
+        self._qp = CondensedQp(
+            self._hessian,
+            self._soft_scale[:, None] * (self._soft @ self._gamma),
+            self._volt_matrix,
+            horizon=horizon,
+            rows_per_step=len(self._soft) // horizon,
+            box=(self._s_low, self._s_high),
+            volt_bounds=volt_bounds,
+            slack=cfg.weights.slack,
+            slack_linear=cfg.weights.slack_linear,
+            settings=cfg.osqp_settings(),
+            rho_interval=_RHO_INTERVAL,
         )
-        g_soft = sp.csc_matrix(self._soft_scale[:, None] * (self._soft @ self._gamma))
-        spread = sp.kron(sp.identity(horizon), np.ones((n_c // horizon, 1)), format="csc")
-        # Soft rows: c / limit - sigma <= 1, c / limit + sigma >= -1, sigma >= 0.
-        self._constraints = sp.vstack(
-            [
-                sp.hstack([g_soft, -spread]),
-                sp.hstack([g_soft, spread]),
-                sp.hstack([sp.csc_matrix((n_s, n_u)), sp.identity(n_s)]),
-                sp.hstack([sp.csc_matrix(self._volt_matrix), sp.csc_matrix((n_v, n_s))]),
-                sp.hstack([sp.identity(n_u), sp.csc_matrix((n_u, n_s))]),
-            ],
-            format="csc",
-        )
-        self._n_u, self._n_c, self._n_s, self._n_v = n_u, n_c, n_s, n_v
-        inf, one = np.full(n_c, _INFINITY), np.ones(n_c)
-        box_low, box_high = np.tile(self._s_low, horizon), np.tile(self._s_high, horizon)
-        volt = self._volt_bounds if n_v else (np.zeros(0), np.zeros(0))
-        self._low = np.concatenate([-inf, -one, np.zeros(n_s), volt[0], box_low])
-        self._high = np.concatenate([one, inf, np.full(n_s, _INFINITY), volt[1], box_high])
-        self._q = np.concatenate([np.zeros(n_u), np.full(n_s, cfg.weights.slack_linear)])
-        self._solver = osqp.OSQP()
-        self._solver.setup(
-            sp.triu(hessian, format="csc"),
-            self._q,
-            self._constraints,
-            self._low,
-            self._high,
-            **cfg.osqp_settings(),
-        )
-        self._low, self._high = self._low.copy(), self._high.copy()
-        self._bounds = (self._low.copy(), self._high.copy())
-        # OSQP counts the set-up in the first solve's run time; solve once here so the
-        # time limit of the first control step is not spent already.
-        self._solver.solve(raise_error=False)
-        # Dual warm start: sigma >= 0 rows hold the L1 weight (slow for ADMM to build).
-        self._y0 = np.zeros(len(self._low))
-        self._y0[2 * n_c : 2 * n_c + n_s] = -cfg.weights.slack_linear
+        self._n_u, self._n_c, self._n_s, self._n_v = self._qp.sizes
 
     # --------------------------------------------------------------- running
     def set_reference(self, reference) -> None:
@@ -228,7 +209,7 @@ class LinearMpc:
         self._failures = 0
         self._limited = 0
         self.last_step: MpcStep | None = None
-        self._solver.warm_start(x=np.zeros(self._n_u + self._n_s), y=self._y0)
+        self._qp.reset()
 
     def __call__(self, t: float, state: np.ndarray, reference_row: np.ndarray) -> np.ndarray:
         """Rotor speed command (n,) rad/s for the measured ``state`` (12,) or (12 + n,)."""
@@ -288,20 +269,18 @@ class LinearMpc:
         inputs = [state, s_meas, rows_flat, x_prev, s_prev, psi_prev, p_prev, d, alpha]
         return ca.Function("lmpc_prepare", inputs, [stacked], names, ["z"])
 
-    def _vector_matrix(self) -> np.ndarray:
-        """``[q_u; soft_free; volt_free] = M @ [x0; d; x_ref; s_ref]``: the gradient and
-        the parts of the constraint rows that do not depend on the inputs."""
-        n_ref, n_r = self._gq.shape[1], len(self._r_diag)
+    def _vector_matrices(self) -> tuple[np.ndarray, np.ndarray]:
+        """``q_u = G @ z`` and ``[soft_free; volt_free] = F @ z[:nx + 6]`` for ``z = [x0; d;
+        x_ref; s_ref]``: the gradient, and the parts of the constraint rows that do not
+        depend on the inputs (only on ``x0`` and ``d``)."""
         free = np.hstack([self._phi, self._psi])
         gradient = np.hstack([self._gq @ free, -self._gq, -np.diag(self._r_diag)])
-        soft = self._soft_scale[:, None] * (self._soft @ free)
-        blocks = [gradient, np.hstack([soft, np.zeros((len(self._soft), n_ref + n_r))])]
+        blocks = [self._soft_scale[:, None] * (self._soft @ free)]
         if self._n_v:
             n, nx = self.n_rotors, self.n_states
             lagged = np.vstack([np.eye(n, nx + 6, 12), free[self._volt_rotor]])
-            volt = self._volt_gain[:, None] * lagged
-            blocks.append(np.hstack([volt, np.zeros((self._n_v, n_ref + n_r))]))
-        return np.ascontiguousarray(np.vstack(blocks))
+            blocks.append(self._volt_gain[:, None] * lagged)
+        return np.ascontiguousarray(gradient), np.ascontiguousarray(np.vstack(blocks))
 
     def solve(self, state: np.ndarray, rows: np.ndarray, *, estimate: bool = False) -> MpcStep:
         """Solve the QP for ``state`` ((12,) or (12 + n,)) and reference rows (N + 1, 11).
@@ -318,27 +297,12 @@ class LinearMpc:
         (z,) = self._vectors(state[:12], s_meas, rows.ravel(), *previous, self.disturbance, alpha)
         nx = self.n_states
         x0, disturbance = z[:nx].copy(), z[nx : nx + 6].copy()
-        w = self._matrix @ z
-        n_u, n_c, n_v = self._n_u, self._n_c, self._n_v
-        self._q[:n_u] = w[:n_u]
-        soft = w[n_u : n_u + n_c]
-        low, high = self._bounds
-        self._high[:n_c] = high[:n_c] - soft
-        self._low[n_c : 2 * n_c] = low[n_c : 2 * n_c] - soft
-        if n_v:
-            volt = w[n_u + n_c :]
-            v0 = 2 * n_c + self._n_s
-            self._low[v0 : v0 + n_v] = low[v0 : v0 + n_v] - volt
-            self._high[v0 : v0 + n_v] = high[v0 : v0 + n_v] - volt
-        info, x = self._solver_step()
-        status = info.status_val
-        plan = None
-        if status in _OK or status in _CAPPED:
-            candidate = x[: self._n_u] if x is not None else None
-            if candidate is not None and np.all(np.isfinite(candidate)):
-                plan = candidate.reshape(self.config.horizon, self.n_rotors).copy()
-                if status in _CAPPED:
-                    self._limited += 1
+        free = self._free @ z[: nx + 6]
+        n_c = self._n_c
+        answer = self._qp.solve(self._gradient @ z, free[:n_c], free[n_c:])
+        plan = answer.plan
+        if answer.capped and plan is not None:
+            self._limited += 1
         failed = plan is None or not np.all(np.isfinite(disturbance))
         slack = np.zeros((self.config.horizon, 7))
         if failed:
@@ -347,12 +311,11 @@ class LinearMpc:
         else:
             self.disturbance = disturbance
             # The allowance sigma_k limit_j of each soft row (sigma_k is relative).
-            sigma = np.maximum(x[self._n_u :], 0.0)
-            slack = sigma[:, None] * self.config.soft_limits()[None, :]
+            slack = answer.sigma[:, None] * self.config.soft_limits()[None, :]
         # The QP meets the box to its tolerance; the applied input meets it exactly.
         applied = np.clip(plan[0], self._s_low, self._s_high)
         self._plan, self._applied = plan, applied
-        self._iterations.append(int(info.iter))
+        self._iterations.append(answer.iterations)
         if not failed:
             self._previous = (x0.copy(), applied, float(state[8]), state[0:3].copy())
         return MpcStep(
@@ -361,9 +324,9 @@ class LinearMpc:
             slack=slack,
             x0=x0,
             disturbance=self.disturbance.copy(),
-            status=str(info.status),
-            iterations=int(info.iter),
-            residual=float(info.prim_res),
+            status=answer.status,
+            iterations=answer.iterations,
+            residual=answer.residual,
             failed=failed,
         )
 
@@ -372,17 +335,6 @@ class LinearMpc:
         free = self._phi @ step.x0 + self._psi @ step.disturbance
         shape = (self.config.horizon, self.n_states)
         return (free + self._gamma @ step.inputs.ravel()).reshape(shape)
-
-    def _solver_step(self):
-        """Update the vectors and solve; ``(info, x)``, through OSQP's extension object."""
-        core = getattr(self._solver, "_solver", None)
-        if core is None:  # pragma: no cover - other osqp versions
-            self._solver.update(q=self._q, l=self._low, u=self._high)
-            result = self._solver.solve(raise_error=False)
-            return result.info, result.x
-        core.update_data_vec(q=self._q, l=self._low, u=self._high)
-        core.solve()
-        return core.info, core.solution.x
 
     def statistics(self) -> MpcStatistics:
         """Solve times, iterations and failures since the last :meth:`reset`."""

@@ -110,7 +110,8 @@ class MpcConfig:
     tolerance: float = 1e-3
     """Absolute and relative tolerance of the QP solver (OSQP)."""
     rho: float = 0.01
-    """OSQP's ADMM penalty, fixed (no adaptive updates, which would refactorise)."""
+    """OSQP's ADMM penalty at the start. The linear MPC lets OSQP adapt it within a solve
+    that has run 50 iterations (a refactorisation; smooth steps never get there)."""
     actuator_lag: bool = True
     """Model ``fly``'s closed speed loop (rotor states, lag, voltage rows; see
     :mod:`rotoropt._mpc_actuator`); ``False`` assumes the rotors follow at once."""
@@ -144,7 +145,8 @@ class MpcConfig:
         return 1.0 / self.rate
 
     def osqp_settings(self, **extra) -> dict:
-        """OSQP settings for a real-time QP: fixed rho, warm start, no polishing, caps."""
+        """OSQP settings for a real-time QP: warm start, no polishing, caps; rho fixed unless
+        ``extra`` turns on its adaptation."""
         settings = {
             "verbose": False,
             "eps_abs": self.tolerance,

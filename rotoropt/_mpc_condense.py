@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
 
-__all__ = ["condense"]
+__all__ = ["condense", "sparsify"]
 
 
 def condense(a: np.ndarray, b: np.ndarray, e: np.ndarray, horizon: int):
@@ -32,3 +33,15 @@ def condense(a: np.ndarray, b: np.ndarray, e: np.ndarray, horizon: int):
             gamma[nx * (k - 1) : nx * k, n * j : n * (j + 1)] = powers[k - 1 - j] @ b
         psi[nx * (k - 1) : nx * k] = sum(powers[i] for i in range(k)) @ e
     return phi, gamma, psi
+
+
+def sparsify(matrix: np.ndarray, tolerance: float, *, rows: bool = True) -> sp.csc_matrix:
+    """``matrix`` as CSC without the entries below ``tolerance`` times the largest of
+    their row (``rows``) or of the whole matrix."""
+    matrix = np.asarray(matrix, dtype=float)
+    magnitude = np.abs(matrix)
+    if rows:
+        scale = magnitude.max(axis=1, keepdims=True) if matrix.size else magnitude
+    else:
+        scale = magnitude.max() if matrix.size else 0.0
+    return sp.csc_matrix(np.where(magnitude > tolerance * scale, matrix, 0.0))

@@ -23,6 +23,7 @@ import osqp
 import scipy.sparse as sp
 
 from ._mpc_common import BufferedFunction
+from ._mpc_compiled import maybe_compiled
 
 __all__ = ["ShootingQp"]
 
@@ -30,15 +31,6 @@ _OK = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
 _CAPPED = (osqp.SolverStatus.OSQP_MAX_ITER_REACHED, osqp.SolverStatus.OSQP_TIME_LIMIT_REACHED)
 # OSQP reads bounds at or beyond this value as infinite (OSQP_INFTY).
 _INFINITY = 1e30
-
-
-def _compile(function: ca.Function) -> ca.Function | None:
-    """``function`` compiled and cached by :mod:`rotoropt._codegen`, or ``None``."""
-    try:
-        from ._codegen import compile_function
-    except ImportError:  # pragma: no cover - the code generator is optional
-        return None
-    return compile_function(function)
 
 
 def _pattern(rows, cols, sources, shape, *, upper=False):
@@ -115,13 +107,7 @@ class ShootingQp:
             ],
         )
         mapped = stage.map("shooting_stages", "serial", horizon, [4], [])
-        self.compiled = False
-        if compiled is not False:
-            built = _compile(mapped)
-            if built is None and compiled:
-                raise RuntimeError("compiled=True, but no C compiler was found (set $CC)")
-            if built is not None:
-                mapped, self.compiled = built, True
+        mapped, self.compiled = maybe_compiled(mapped, compiled)
         self._stages = BufferedFunction(mapped)
         self._stages.args[5][:] = np.concatenate([wk.ravel(order="F") for wk in weights])
         self.horizon, self.n_x, self.n, self.n_c = horizon, n_x, n, n_c
