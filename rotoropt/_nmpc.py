@@ -65,9 +65,10 @@ class NonlinearMpc:
     solver : {"rti", "ipopt"}
         One SQP step per control step, or ipopt to convergence.
     scaling : int
-        OSQP's Ruiz scaling iterations for the RTI QP [10]. Each matrix update redoes
-        the scaling (about 0.2 ms), but with the rotor states and the L1 slack the
-        unscaled QP (0) needs several times more ADMM iterations on a 2 m step.
+        OSQP's Ruiz scaling iterations for the RTI QP [4]. Each matrix update redoes
+        the scaling, but with the rotor states and the L1 slack the unscaled QP (0)
+        needs several times more ADMM iterations on a 2 m step; 1-2 iterations need
+        three times more on the circle, 4 as few as 10 and less time per update.
     compiled : bool, optional
         Compile the stage Jacobians to C (cached on disk): ``None`` when a compiler is
         present, ``True`` to require one, ``False`` for CasADi's SX virtual machine.
@@ -87,7 +88,7 @@ class NonlinearMpc:
         config: MpcConfig | None = None,
         reference=None,
         solver: str = "rti",
-        scaling: int = 10,
+        scaling: int = 4,
         compiled: bool | None = None,
         qp_rho: float = 1.0,
     ) -> None:

@@ -90,21 +90,23 @@ class ShootingQp:
         # Soft quantities relative to their limits.
         c = soft(xn) / ca.DM(np.asarray(limits, dtype=float))
         n_c = c.numel()
+        # Matrix blocks keep their structural sparsity (the soft rows see 5 of the
+        # states, the Hessian blocks only the weighted ones); vectors are dense.
+        blocks = [
+            ca.jacobian(defect, xk),
+            ca.jacobian(defect, sk),
+            j_e.T @ j_e,
+            ca.jacobian(c, xn),
+        ]
+        self._block_patterns = [
+            (np.array(b.sparsity().get_triplet()[0]), np.array(b.sparsity().get_triplet()[1]))
+            for b in blocks
+        ]
+        jx_, js_, hx_, cx_ = blocks
         stage = ca.Function(
             "shooting_stage",
             [xk, sk, xn, ref, d, w_sqrt],
-            [
-                ca.densify(v)
-                for v in (
-                    ca.jacobian(defect, xk),
-                    ca.jacobian(defect, sk),
-                    defect,
-                    j_e.T @ j_e,
-                    j_e.T @ residual,
-                    c,
-                    ca.jacobian(c, xn),
-                )
-            ],
+            [jx_, js_, ca.densify(defect), hx_, ca.densify(j_e.T @ residual), ca.densify(c), cx_],
         )
         mapped = stage.map("shooting_stages", "serial", horizon, [4], [])
         mapped, self.compiled = maybe_compiled(mapped, compiled)
@@ -128,16 +130,19 @@ class ShootingQp:
         o_s, o_c = self.sizes[0], self.sizes[0] + self.sizes[1]
         n_w = sum(self.sizes)
         # Value vector per step: [1, -1, jac_x, jac_s, hess, soft_jac, r, rho, a_c, a_s].
-        sizes = [1, 1, n_x * n_x * horizon, n_x * n * horizon, n_x * n_x * horizon]
-        sizes += [n_c * n_x * horizon, 1, 1, n, n]
+        patterns = dict(zip(("jx", "js", "hx", "cx"), self._block_patterns, strict=True))
+        nnz = {key: len(r) for key, (r, _) in patterns.items()}
+        sizes = [1, 1, nnz["jx"] * horizon, nnz["js"] * horizon, nnz["hx"] * horizon]
+        sizes += [nnz["cx"] * horizon, 1, 1, n, n]
         start = np.cumsum([0, *sizes])
         one, minus, jx, js, hx, cx, rw, sw, ac, as_ = start[:10]
+        bases = {"jx": jx, "js": js, "hx": hx, "cx": cx}
 
-        def block(k_rows, k_cols, rows0, cols0, base, nr, nc):
-            i, j = np.meshgrid(np.arange(nr), np.arange(nc), indexing="ij")
-            # Column-major blocks of a (nr, nc * N) mapped output: entry (i, nc k + j).
-            src = base + (k_cols * nc + j) * nr + i
-            return (rows0 + i).ravel(), (cols0 + j).ravel(), src.ravel()
+        def block(key, k, rows0, cols0):
+            # A mapped output is the stages' blocks side by side: stage k's nonzeros are
+            # contiguous, in the order of the single block's pattern.
+            r, c = patterns[key]
+            return rows0 + r, cols0 + c, bases[key] + k * nnz[key] + np.arange(nnz[key])
 
         rows, cols, srcs = [], [], []
 
@@ -149,15 +154,15 @@ class ShootingQp:
         add(np.arange(n_x), np.arange(n_x), one)  # x_0 = x0
         for k in range(horizon):
             r0 = n_x * (k + 1)
-            add(*block(k, k, r0, n_x * k, jx, n_x, n_x))
-            add(*block(k, k, r0, o_s + n * k, js, n_x, n))
+            add(*block("jx", k, r0, n_x * k))
+            add(*block("js", k, r0, o_s + n * k))
             add(r0 + np.arange(n_x), n_x * (k + 1) + np.arange(n_x), one)
         n_eq = n_x * (horizon + 1)
         # Soft rows: c_k - sigma_k <= 1, then c_k + sigma_k >= -1, then sigma_k >= 0.
         for side, sign in enumerate((minus, one)):
             for k in range(horizon):
                 r0 = n_eq + n_c * (k + side * horizon)
-                add(*block(k, k, r0, n_x * (k + 1), cx, n_c, n_x))
+                add(*block("cx", k, r0, n_x * (k + 1)))
                 add(r0 + np.arange(n_c), np.full(n_c, o_c + k), sign)
         n_rows = n_eq + 2 * n_c * horizon
         add(n_rows + np.arange(horizon), o_c + np.arange(horizon), one)
@@ -173,7 +178,7 @@ class ShootingQp:
         self._a_tags, self._a_src = _pattern(rows, cols, srcs, (n_rows + n * horizon, n_w))
         rows, cols, srcs = [], [], []
         for k in range(horizon):
-            add(*block(k, k, n_x * (k + 1), n_x * (k + 1), hx, n_x, n_x))
+            add(*block("hx", k, n_x * (k + 1), n_x * (k + 1)))
         add(o_s + np.arange(n * horizon), o_s + np.arange(n * horizon), rw)
         add(o_c + np.arange(horizon), o_c + np.arange(horizon), sw)
         self._p_tags, self._p_src = _pattern(rows, cols, srcs, (n_w, n_w), upper=True)

@@ -149,3 +149,15 @@ def test_failed_qp_falls_back_to_the_shifted_plan(crazyflie):
     assert np.all(np.isfinite(omega))
     assert mpc.statistics().failures == 1
     np.testing.assert_allclose(mpc.plan()[1][:-1], before[1:], rtol=0, atol=0)
+
+
+def test_rti_qp_keeps_the_blocks_sparsity(crazyflie):
+    """The stage blocks enter OSQP with their structural sparsity: the soft rows see only
+    the attitude and velocity states, so the constraint matrix has far fewer entries
+    than with dense blocks (the RTI-against-ipopt test checks the values)."""
+    mpc = NonlinearMpc(crazyflie, compiled=False)
+    qp, horizon, n_x, n = mpc._qp, mpc.config.horizon, mpc.n_states, mpc.n_rotors
+    soft_rows, soft_cols = qp._block_patterns[3]
+    assert set(soft_cols) <= {3, 4, 5, 6, 7}
+    dense = horizon * (n_x * n_x + n_x * n + 2 * qp.n_c * n_x)
+    assert qp._a_tags.nnz < dense
