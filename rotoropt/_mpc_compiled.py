@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import casadi as ca
 
+from ._codegen import compile_function
+
 __all__ = ["maybe_compiled"]
 
 
@@ -13,12 +15,7 @@ def maybe_compiled(function: ca.Function, compiled: bool | None) -> tuple[ca.Fun
     compiler is required; False: never, CasADi's SX virtual machine runs it)."""
     if compiled is False:
         return function, False
-    try:
-        from ._codegen import compile_function
-    except ImportError:  # pragma: no cover - the code generator is optional
-        built = None
-    else:
-        built = compile_function(function)
+    built = compile_function(function)
     if built is None:
         if compiled:
             raise RuntimeError("compiled=True, but no C compiler was found (set $CC)")
