@@ -64,6 +64,11 @@ __all__ = ["LinearMpc", "MpcStep"]
 # many iterations: smooth steps (5 iterations from the shifted warm start) keep the
 # factorisation; hard ones (2 m steps at the tilt limit, often capped) converge faster.
 _RHO_INTERVAL = 50
+# Termination checked after every ADMM iteration, not every fifth: from the shifted warm
+# start one iteration already meets the tolerance on smooth references (Crazyflie circle:
+# 1 iteration, 0.15 ms median, against 5 iterations and 0.26 ms checking every fifth, in
+# the same run; RMSE 0.49 against 0.38 mm, 2 m steps alike: 35.5 deg peak tilt, 1.42 s).
+_CHECK_TERMINATION = 1
 
 
 class LinearMpc:
@@ -153,7 +158,8 @@ class LinearMpc:
         self._soft = np.kron(np.eye(horizon), self.config.soft_matrix(nx))
         # Soft rows relative to their limits, |c_j x_k| / limit_j <= 1 + sigma_k, with
         # one slack per step for its seven rows.
-        self._soft_scale = 1.0 / np.tile(self.config.soft_limits(), horizon)
+        self._soft_limits = self.config.soft_limits()
+        self._soft_scale = 1.0 / np.tile(self._soft_limits, horizon)
         # Voltage rows a_c s_c,k + a_s s_k, k = 0..N-1: s_0 is measured, s_k (k >= 1) the
         # rotor rows of the predicted state x_k (rows of x_1..x_{N-1} in Phi, Gamma, Psi).
         if hover.lag is not None:
@@ -181,7 +187,7 @@ class LinearMpc:
             volt_bounds=volt_bounds,
             slack=cfg.weights.slack,
             slack_linear=cfg.weights.slack_linear,
-            settings=cfg.osqp_settings(),
+            settings=cfg.osqp_settings(check_termination=_CHECK_TERMINATION),
             rho_interval=_RHO_INTERVAL,
         )
         self._n_u, self._n_c, self._n_s, self._n_v = self._qp.sizes
@@ -227,7 +233,8 @@ class LinearMpc:
             s = (state[12 : 12 + self.n_rotors] / self.hover.omega_hover) ** 2 - 1.0
         else:
             s = self._applied if previous is None else previous
-        return np.clip(s, self._s_low, self._s_high)
+        # minimum/maximum: the same as np.clip at a third of its call overhead per step.
+        return np.minimum(np.maximum(s, self._s_low), self._s_high)
 
     def _vector_function(self) -> ca.Function:
         """``(state, s_meas, rows, x_prev, s_prev, psi_prev, p_prev, d, alpha) -> z``.
@@ -303,7 +310,7 @@ class LinearMpc:
         plan = answer.plan
         if answer.capped and plan is not None:
             self._limited += 1
-        failed = plan is None or not np.all(np.isfinite(disturbance))
+        failed = plan is None or not np.isfinite(disturbance).all()
         slack = np.zeros((self.config.horizon, 7))
         if failed:
             self._failures += 1
@@ -311,9 +318,9 @@ class LinearMpc:
         else:
             self.disturbance = disturbance
             # The allowance sigma_k limit_j of each soft row (sigma_k is relative).
-            slack = answer.sigma[:, None] * self.config.soft_limits()[None, :]
+            slack = answer.sigma[:, None] * self._soft_limits[None, :]
         # The QP meets the box to its tolerance; the applied input meets it exactly.
-        applied = np.clip(plan[0], self._s_low, self._s_high)
+        applied = np.minimum(np.maximum(plan[0], self._s_low), self._s_high)
         self._plan, self._applied = plan, applied
         self._iterations.append(answer.iterations)
         if not failed:

@@ -158,7 +158,7 @@ class CondensedQp:
         info, x, y = self._run(*self._warm)
         status = info.status_val
         capped = status in _CAPPED
-        if (status in _OK or capped) and x is not None and np.all(np.isfinite(x)):
+        if (status in _OK or capped) and x is not None and np.isfinite(x).all():
             self._warm = (x[self._shift_x], y[self._shift_y])
             plan = x[:n_u].reshape(self.horizon, self.n).copy()
             sigma = np.maximum(x[n_u:], 0.0)
