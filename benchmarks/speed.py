@@ -19,6 +19,7 @@ import casadi as ca
 import numpy as np
 
 import rotoropt
+from rotoropt._fast_call import BoundFunction
 
 from . import peers
 
@@ -309,6 +310,32 @@ def batched(*, quick: bool = False) -> list[dict]:
                 vehicles=n,
             )
         )
+        # The same map, called through bound numpy buffers (no DM conversion per call).
+        bound = BoundFunction(mapped)
+
+        def ours_bound(bound=bound, x0=x0, u=u, steps=steps, n=n) -> int:
+            x = x0
+            for _ in range(steps):
+                x = bound(x, u)[0]
+            return steps * n
+
+        # Every step of every vehicle in one call: the steps mapaccum'd, mapped over the
+        # vehicles (what fly_batch does with the closed loop).
+        whole = BoundFunction(step.mapaccum("run", steps).map(n, "thread", 2))
+
+        u_steps = np.repeat(u, steps, axis=1)  # flight-major: each vehicle's steps together
+
+        def ours_whole(whole=whole, x0=x0, u_steps=u_steps, steps=steps, n=n) -> int:
+            whole(x0, u_steps)
+            return steps * n
+
+        for label, block in (
+            ("rotoropt, Function.map (2 threads) + bound buffers", ours_bound),
+            ("rotoropt, mapaccum mapped (2 threads) + bound buffers", ours_whole),
+        ):
+            rows.append(
+                _row("batch", what, label, "vehicle-steps/s", measure(block, runs=runs), vehicles=n)
+            )
         if torch_ok:
             rows.append(
                 _row(
