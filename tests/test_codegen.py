@@ -77,6 +77,22 @@ def test_compiled_vm_and_python_loop_agree(model):
     np.testing.assert_allclose(compiled.energy, vm.energy, rtol=1e-12)
 
 
+def test_compiled_batch_equals_the_vm_batch_and_single_flights(model):
+    # The compiled period, mapaccum'd per flight and mapped over the flights (2 threads),
+    # called through bound buffers, against the SX VM batch and single compiled flights;
+    # the plants differ in mass so that a flight reading another's column would show.
+    plants = np.tile(model.parameters.values, (3, 1))
+    plants[:, 0] *= [0.9, 1.0, 1.15]
+    references = [step((1.0, 0, 0)), step((0, 1.0, -0.5)), step((-0.5, 0, 0))]
+    compiled = rotoropt.fly_batch(model, references, parameters=plants, duration=1.5, compiled=True)
+    vm = rotoropt.fly_batch(model, references, parameters=plants, duration=1.5, compiled=False)
+    # Same operations in the same order: agreement to rounding, within the 1e-9.
+    np.testing.assert_allclose(compiled.state, vm.state, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(compiled.energy, vm.energy, rtol=1e-12)
+    nominal = fly(model, references[1], duration=1.5, compiled=True)
+    np.testing.assert_allclose(compiled.state[1], nominal.state[::10], rtol=0, atol=1e-9)
+
+
 def test_cache_is_reused_and_keyed_by_code(model, cache):
     loop = loop_for(model, default_gains(model), 1e-3, True, log=True)
     first, second = {}, {}
