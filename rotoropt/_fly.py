@@ -86,6 +86,11 @@ def loop_for(
     return cache[key]
 
 
+def model_default_gains(model: Model, dt: float) -> PidGains:
+    """:func:`default_gains` of ``model`` at ``dt``, worked out once per model (frozen)."""
+    return model.derived(f"default_gains dt={dt!r}", lambda: default_gains(model, dt=dt))
+
+
 def runner(loop: ClosedLoop, function_key: str, build, compiled: bool | None):
     """A Function of the loop, compiled when asked/possible; kept with the loop."""
 
@@ -232,7 +237,7 @@ def fly(
     if isinstance(controller, str):
         if controller != "pid":
             raise ValueError(f"controller = {controller!r}: use 'pid' or a Controller object")
-        gains = gains if gains is not None else default_gains(model, dt=dt)
+        gains = gains if gains is not None else model_default_gains(model, dt)
         return _fly_pid(
             model, reference, gains, disturbances, duration, dt, motors, x0, compiled, integrator
         )

@@ -14,7 +14,7 @@ from ._allocation import hover_rotor_speeds
 from ._disturbances import Disturbances
 from ._fast_call import BoundFunction
 from ._flight_result import BatchResult
-from ._gains import PidGains, default_gains
+from ._gains import PidGains
 
 __all__ = ["fly_batch"]
 
@@ -79,6 +79,7 @@ def fly_batch(
         initial_controller_state,
         initial_state,
         loop_for,
+        model_default_gains,
         raise_diverged,
         resolve_model,
         runner,
@@ -134,7 +135,7 @@ def fly_batch(
             return g
         model = pick(models, b)
         if id(model) not in defaults:
-            defaults[id(model)] = default_gains(model, dt=dt)
+            defaults[id(model)] = model_default_gains(model, dt)
         return defaults[id(model)]
 
     gain_list = [gains_of(b) for b in range(count)]

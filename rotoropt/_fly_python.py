@@ -12,7 +12,6 @@ from ._closed_loop import whole_multiple
 from ._errors import SimulationError
 from ._fast_call import BoundFunction
 from ._flight_result import FlightResult
-from ._gains import default_gains
 
 
 def fly_python(
@@ -24,6 +23,7 @@ def fly_python(
         controller_info,
         initial_state,
         loop_for,
+        model_default_gains,
         raise_diverged,
         runner,
         sample_inputs,
@@ -37,7 +37,7 @@ def fly_python(
     if not callable(controller) or not callable(getattr(controller, "reset", None)):
         raise TypeError("controller must be callable and have reset(model, x0) (see Controller)")
     steps = whole_multiple(1 / rate, dt, "the controller period 1/rate")
-    gains = gains if gains is not None else default_gains(model, dt=dt)
+    gains = gains if gains is not None else model_default_gains(model, dt)
     loop = loop_for(model, gains, dt, motors, log=True, tableau=tableau)
     periods = max(1, int(round(duration * rate)))
     time, ref, dist = sample_inputs(model, reference, disturbances, periods * steps, dt)
