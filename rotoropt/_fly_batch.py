@@ -124,21 +124,15 @@ def fly_batch(
     def pick(items, b):
         return items[b] if len(items) > 1 else items[0]
 
-    # Flights share models, references and default gains: work each out once.
-    defaults: dict[int, PidGains] = {}
+    # Flights share models and references: sample and start each once.
     ref_samples: dict[int, np.ndarray] = {}
     initial: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
-
-    def gains_of(b: int) -> PidGains:
-        g = pick(lists["gains"], b)
-        if g is not None:
-            return g
-        model = pick(models, b)
-        if id(model) not in defaults:
-            defaults[id(model)] = model_default_gains(model, dt)
-        return defaults[id(model)]
-
-    gain_list = [gains_of(b) for b in range(count)]
+    gain_list = [
+        pick(lists["gains"], b)
+        if pick(lists["gains"], b) is not None
+        else model_default_gains(pick(models, b), dt)
+        for b in range(count)
+    ]
     rates = {(g.outer_rate, g.inner_rate) for g in gain_list}
     if len(rates) > 1:
         raise ValueError(f"fly_batch: all gains must share the loop rates, got {sorted(rates)}")
