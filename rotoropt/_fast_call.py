@@ -14,36 +14,68 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-__all__ = ["BoundFunction", "evaluate"]
+__all__ = ["BoundFunction", "BufferedFunction", "evaluate"]
 
 
-class BoundFunction:
-    """A dense CasADi Function evaluated on numpy arrays through bound buffers.
+class BufferedFunction:
+    """A CasADi Function called through preallocated numpy buffers (about 3 us per call).
+
+    Inputs and outputs are flat float arrays of the nonzeros (column-major for matrices).
+    Call with the values (each copied into :attr:`args`), or assign to ``args[i][:]`` and
+    call with fewer; read :attr:`results` afterwards. The result arrays are reused: copy
+    them to keep them. One instance is not safe to call from two threads at once.
+
+    Raises
+    ------
+    RuntimeError
+        From a call, when the evaluation reports a failure.
+    """
+
+    def __init__(self, function: ca.Function) -> None:
+        self.function = function
+        self._buffer, self._trigger = function.buffer()
+        self.args = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
+        self.results = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
+        for i, a in enumerate(self.args):
+            self._buffer.set_arg(i, memoryview(a))
+        for i, r in enumerate(self.results):
+            self._buffer.set_res(i, memoryview(r))
+
+    def __call__(self, *values) -> list[np.ndarray]:
+        for target, value in zip(self.args, values, strict=False):
+            target[:] = value
+        self._evaluate()
+        return self.results
+
+    def _evaluate(self) -> None:
+        self._trigger()
+        if self._buffer.ret() != 0:
+            raise RuntimeError(
+                f"evaluating {self.function.name()} failed (return code {self._buffer.ret()})"
+            )
+
+
+class BoundFunction(BufferedFunction):
+    """A dense CasADi Function evaluated on ``(rows, cols)`` numpy arrays through bound
+    buffers: :class:`BufferedFunction` with the shapes checked and narrower arguments
+    repeated, for the large arrays of whole flights.
 
     Parameters
     ----------
     function : casadi.Function
         Dense inputs and outputs.
-
-    Notes
-    -----
-    The result arrays are reused by the next call: copy what must outlive it. One
-    instance is not safe to call from two threads at once.
     """
 
     def __init__(self, function: ca.Function) -> None:
         for i in range(function.n_in()):
             if not function.sparsity_in(i).is_dense():
                 raise ValueError(f"{function.name()}: input {function.name_in(i)} is not dense")
-        self.function = function
-        self._buffer, self._trigger = function.buffer()
-        # Column-major (rows, cols) is C-ordered (cols, rows): the transposed views below.
-        self._args = [np.zeros(function.size_in(i)[::-1]) for i in range(function.n_in())]
-        self._results = [np.zeros(function.size_out(i)[::-1]) for i in range(function.n_out())]
-        for i, a in enumerate(self._args):
-            self._buffer.set_arg(i, memoryview(a.reshape(-1)))
-        for i, r in enumerate(self._results):
-            self._buffer.set_res(i, memoryview(r.reshape(-1)))
+        super().__init__(function)
+        # Column-major (rows, cols) is C-ordered (cols, rows): views of the flat buffers.
+        self._shaped_args = [a.reshape(function.size_in(i)[::-1]) for i, a in enumerate(self.args)]
+        self._shaped_results = [
+            r.reshape(function.size_out(i)[::-1]).T for i, r in enumerate(self.results)
+        ]
 
     def __call__(self, *args) -> list[np.ndarray]:
         """Evaluate on ``args`` (one per input, shaped as it, ``(rows, cols)``).
@@ -65,7 +97,7 @@ class BoundFunction:
                 f"{function.name()} takes {function.n_in()} inputs ({function.name_in()}), "
                 f"got {len(args)}"
             )
-        for i, (target, arg) in enumerate(zip(self._args, args, strict=True)):
+        for i, (target, arg) in enumerate(zip(self._shaped_args, args, strict=True)):
             cols, rows = target.shape
             value = np.asarray(arg, dtype=float)
             if value.ndim < 2:
@@ -77,12 +109,8 @@ class BoundFunction:
                 )
             # Repeating by broadcasting writes each number once, with no temporary copy.
             target.reshape(cols // value.shape[1], value.shape[1], rows)[:] = value.T
-        self._trigger()
-        if self._buffer.ret() != 0:
-            raise RuntimeError(
-                f"evaluating {function.name()} failed (return code {self._buffer.ret()})"
-            )
-        return [r.T for r in self._results]
+        self._evaluate()
+        return self._shaped_results
 
 
 def evaluate(function: ca.Function, *args) -> list[np.ndarray]:

@@ -38,11 +38,11 @@ import casadi as ca
 import numpy as np
 import scipy.linalg
 
+from ._fast_call import BufferedFunction
 from ._frames import rot_z
 from ._model import Model
 from ._mpc_common import (
     DISTURBANCE_ROWS,
-    BufferedFunction,
     HoverModel,
     MpcConfig,
     MpcStatistics,

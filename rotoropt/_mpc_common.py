@@ -360,28 +360,3 @@ def heading_state(state):
 def wrap_expr(angle):
     """Wrap a CasADi angle expression (rad) to ``[-pi, pi]`` through ``atan2``."""
     return ca.atan2(ca.sin(angle), ca.cos(angle))
-
-
-class BufferedFunction:
-    """A CasADi Function called through preallocated numpy buffers (about 1 us per call).
-
-    Inputs and outputs are flat float arrays (column-major for matrices). Assign to
-    :attr:`args` ``[i][:]`` and read :attr:`results` ``[j]`` after :meth:`__call__`; the
-    result arrays are reused, copy them to keep them.
-    """
-
-    def __init__(self, function: ca.Function) -> None:
-        self.function = function
-        self._buffer, self._trigger = function.buffer()
-        self.args = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
-        self.results = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
-        for i, a in enumerate(self.args):
-            self._buffer.set_arg(i, memoryview(a))
-        for i, r in enumerate(self.results):
-            self._buffer.set_res(i, memoryview(r))
-
-    def __call__(self, *values) -> list[np.ndarray]:
-        for target, value in zip(self.args, values, strict=False):
-            target[:] = value
-        self._trigger()
-        return self.results

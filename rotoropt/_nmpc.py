@@ -28,13 +28,13 @@ import casadi as ca
 import numpy as np
 import osqp
 
+from ._fast_call import BufferedFunction
 from ._frames import rot_z
 from ._integrators import RK4, explicit_rk_step
 from ._lmpc import LinearMpc
 from ._model import Model
 from ._mpc_common import (
     DISTURBANCE_ROWS,
-    BufferedFunction,
     MpcConfig,
     MpcStatistics,
     ReferencePreview,

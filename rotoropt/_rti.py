@@ -22,7 +22,7 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from ._mpc_common import BufferedFunction
+from ._fast_call import BufferedFunction
 from ._mpc_compiled import maybe_compiled
 
 __all__ = ["ShootingQp"]

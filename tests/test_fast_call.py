@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rotoropt._fast_call import BoundFunction, evaluate
+from rotoropt._fast_call import BoundFunction, BufferedFunction, evaluate
 
 
 def _affine():
@@ -47,6 +47,19 @@ def test_vectors_and_reuse():
     second = bound(np.zeros(3), [1.0, -1.0])
     np.testing.assert_array_equal(second[0].ravel(), [-1.0, -1.0, -1.0])
     np.testing.assert_array_equal(first[0].ravel(), [3.0, 5.0, 7.0])  # the copy is kept
+
+
+def test_flat_buffers_take_values_or_assigned_args():
+    # The MPCs' per-step route: flat nonzeros in, flat nonzeros out, the same numbers as
+    # a plain call (exactly: the same instructions on the same data).
+    f = _affine()
+    buffered = BufferedFunction(f)
+    y, s = buffered([1.0, 2.0, 3.0], [2.0, 1.0])
+    np.testing.assert_array_equal(y, np.asarray(f([1.0, 2.0, 3.0], [2.0, 1.0])[0]).ravel())
+    np.testing.assert_array_equal(s, [12.0, 6.0])
+    buffered.args[1][:] = [1.0, -1.0]  # assigned in place, then called with one value
+    y, _ = buffered(np.zeros(3))
+    np.testing.assert_array_equal(y, [-1.0, -1.0, -1.0])
 
 
 def test_shape_errors_name_the_input():

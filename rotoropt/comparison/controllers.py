@@ -28,8 +28,8 @@ import numpy as np
 import rotoropt
 from rotoropt._closed_loop import ClosedLoop
 from rotoropt._codegen import compile_function
+from rotoropt._fast_call import BufferedFunction
 from rotoropt._fly import initial_controller_state, loop_for
-from rotoropt._mpc_common import BufferedFunction
 from rotoropt._pid import controller_state_size
 
 __all__ = [
