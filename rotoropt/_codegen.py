@@ -23,7 +23,14 @@ import casadi as ca
 
 from ._errors import CompileError
 
-__all__ = ["CompileError", "DEFAULT_FLAGS", "cache_dir", "compile_function", "compiler"]
+__all__ = [
+    "CompileError",
+    "DEFAULT_FLAGS",
+    "cache_dir",
+    "compile_function",
+    "compiled_or_vm",
+    "compiler",
+]
 
 DEFAULT_FLAGS = ("-O3", "-march=native", "-ffp-contract=off", "-shared", "-fPIC")
 """gcc flags. ``-ffp-contract=off`` keeps rounding identical to the SX virtual machine
@@ -134,3 +141,19 @@ def compile_function(
             library=str(library),
         )
     return loaded
+
+
+def compiled_or_vm(function: ca.Function, compiled: bool | None) -> tuple[ca.Function, bool]:
+    """``(function', is_compiled)``: ``function`` compiled and cached, or as it is.
+
+    ``compiled``: ``None`` compiles when a C compiler is found, ``True`` requires one
+    (``RuntimeError`` without), ``False`` never compiles (CasADi's SX virtual machine).
+    """
+    if compiled is False:
+        return function, False
+    built = compile_function(function)
+    if built is None:
+        if compiled:
+            raise RuntimeError("compiled=True but no C compiler (gcc/cc or $CC) was found")
+        return function, False
+    return built, True

@@ -18,7 +18,7 @@ import numpy as np
 
 from ._allocation import hover_rotor_speeds
 from ._closed_loop import ClosedLoop, integrator
-from ._codegen import compile_function
+from ._codegen import compiled_or_vm
 from ._errors import SimulationError
 from ._fast_call import BoundFunction
 from ._flight_result import FlightResult
@@ -95,18 +95,14 @@ def runner(loop: ClosedLoop, function_key: str, build, compiled: bool | None):
     """A Function of the loop, compiled when asked/possible; kept with the loop."""
 
     def make():
-        function = build()
-        if compiled is not False and loop.model.symbol is ca.SX:
-            library = compile_function(function)
-            if library is None and compiled:
-                raise RuntimeError("compiled=True but no C compiler (gcc/cc or $CC) was found")
-            return library if library is not None else function
+        if loop.model.symbol is ca.SX:
+            return compiled_or_vm(build(), compiled)[0]
         if compiled:
             raise RuntimeError(
                 f"compiled=True: {loop.model.vehicle.name} uses blade-element rotors (MX), "
                 "which are not code-generated; use compiled=False"
             )
-        return function
+        return build()
 
     return loop.derived(("runner", function_key, compiled), make)
 

@@ -38,6 +38,7 @@ import casadi as ca
 import numpy as np
 import scipy.linalg
 
+from ._codegen import compiled_or_vm
 from ._fast_call import BufferedFunction
 from ._frames import rot_z
 from ._model import Model
@@ -51,7 +52,6 @@ from ._mpc_common import (
     statistics,
     wrap_expr,
 )
-from ._mpc_compiled import maybe_compiled
 from ._mpc_condense import condense
 from ._mpc_qp import CondensedQp
 from ._mpc_records import MpcStep
@@ -136,7 +136,7 @@ class LinearMpc:
             if config.disturbance_time_constant is None
             else 1.0 - math.exp(-config.dt / config.disturbance_time_constant)
         )
-        vectors, self.compiled = maybe_compiled(self._vector_function(), compiled)
+        vectors, self.compiled = compiled_or_vm(self._vector_function(), compiled)
         self._vectors = BufferedFunction(vectors)
         self._gradient, self._free = self._vector_matrices()
         self.reset()

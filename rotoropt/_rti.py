@@ -22,8 +22,8 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
+from ._codegen import compiled_or_vm
 from ._fast_call import BufferedFunction
-from ._mpc_compiled import maybe_compiled
 
 __all__ = ["ShootingQp"]
 
@@ -109,7 +109,7 @@ class ShootingQp:
             [jx_, js_, ca.densify(defect), hx_, ca.densify(j_e.T @ residual), ca.densify(c), cx_],
         )
         mapped = stage.map("shooting_stages", "serial", horizon, [4], [])
-        mapped, self.compiled = maybe_compiled(mapped, compiled)
+        mapped, self.compiled = compiled_or_vm(mapped, compiled)
         self._stages = BufferedFunction(mapped)
         self._stages.args[5][:] = np.concatenate([wk.ravel(order="F") for wk in weights])
         self.horizon, self.n_x, self.n, self.n_c = horizon, n_x, n, n_c

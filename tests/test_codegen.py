@@ -113,9 +113,6 @@ def test_cache_is_reused_and_keyed_by_code(model, cache):
 
 def test_without_compiler_falls_back_to_the_vm(model, monkeypatch):
     monkeypatch.setattr(_codegen, "compiler", lambda: None)
-    import rotoropt._fly as fly_module
-
-    monkeypatch.setattr(fly_module, "compile_function", _codegen.compile_function)
     fresh = rotoropt.Model(model.vehicle)  # no Functions cached for it yet
     result = fly(fresh, step((0.5, 0, 0)), duration=1.0)
     assert np.all(np.isfinite(result.state))
