@@ -18,7 +18,6 @@ from ._gains import PidGains
 
 __all__ = ["fly_batch"]
 
-_CHUNK_SECONDS = 1.0
 _CHUNK_COLUMNS = 20_000
 """Flight-periods per call at most: bounds the buffers (about 2 kB per flight-period)
 to tens of MB however many flights; the speed barely depends on it (measured from 2 to
@@ -76,6 +75,7 @@ def fly_batch(
         When a flight diverges; the message names the flight, the time and the state.
     """
     from ._fly import (
+        _CHUNK_SECONDS,
         initial_controller_state,
         initial_state,
         loop_for,

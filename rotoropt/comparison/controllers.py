@@ -27,7 +27,7 @@ import numpy as np
 
 import rotoropt
 from rotoropt._closed_loop import ClosedLoop
-from rotoropt._codegen import compile_function
+from rotoropt._codegen import compiled_or_vm
 from rotoropt._fast_call import BufferedFunction
 from rotoropt._fly import initial_controller_state, loop_for
 from rotoropt._pid import controller_state_size
@@ -181,8 +181,7 @@ def time_pid_steps(
     (Python call overhead through a preallocated buffer included).
     """
     function = pid_period_function(model, gains)
-    library = compile_function(function)
-    buffered = BufferedFunction(library if library is not None else function)
+    buffered = BufferedFunction(compiled_or_vm(function, None)[0])
     loop = loop_for(model, gains, dt, True, log=True)
     per_outer, per_inner = loop.steps, loop.steps_per_inner
     m = loop.inner_per_outer
