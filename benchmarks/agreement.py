@@ -53,7 +53,7 @@ def rotor_pattern(model: rotoropt.Model, *, spread: float = 2e-3) -> np.ndarray:
     for :data:`DURATION`.
     """
     i = np.arange(model.n_rotors)
-    return rotoropt.hover_rotor_speeds(model) * (1 + spread * np.cos(1.3 * i + 0.4))
+    return rotoropt.analysis.hover_rotor_speeds(model) * (1 + spread * np.cos(1.3 * i + 0.4))
 
 
 def _times() -> np.ndarray:
@@ -62,7 +62,7 @@ def _times() -> np.ndarray:
 
 def rotoropt_trajectory(model: rotoropt.Model, x0, omega) -> np.ndarray:
     """(N + 1, 12) states every :data:`SAMPLE` s, cvodes at 1e-12."""
-    step = rotoropt.cvodes_step(model.dynamics_wind, SAMPLE)
+    step = rotoropt.model.cvodes_step(model.dynamics_wind, SAMPLE)
     states = [np.asarray(x0, dtype=float)]
     wind = np.zeros(3)
     for _ in range(len(_times()) - 1):
@@ -130,7 +130,7 @@ def rounded_rk4_trajectory(
     Reproduces, with rotoropt's physics, what multirotor's ``step_speeds`` does to its
     state (``np.around(state, 4)``), to show that rounding explains its error.
     """
-    step = rotoropt.explicit_rk_step(model.dynamics, dt)
+    step = rotoropt.model.explicit_rk_step(model.dynamics, dt)
     per_sample = int(round(SAMPLE / dt))
     x = np.asarray(x0, dtype=float)
     states = [x]
@@ -180,7 +180,7 @@ def hover_speeds(vehicle: rotoropt.Vehicle, peer: str) -> tuple[np.ndarray, np.n
     rotorpy: its ``SE3Control`` asked to hold the current position, level, at rest.
     multirotor: ``Multirotor.allocate_control(weight, zero moments)``.
     """
-    ours = rotoropt.hover_rotor_speeds(rotoropt.Model(vehicle, rotor_inertia=False))
+    ours = rotoropt.analysis.hover_rotor_speeds(rotoropt.Model(vehicle, rotor_inertia=False))
     if peer == "rotorpy":
         from rotorpy.controllers.quadrotor_control import SE3Control
 
@@ -220,7 +220,7 @@ def run_case(preset: str, peer: str, how: str) -> tuple[Agreement, np.ndarray, n
     vehicle = peers.as_peers_model_it(rotoropt.load_vehicle(preset))
     if how == "aero off" or peer == "multirotor":
         # multirotor has no drag model; the T18 preset has none either.
-        vehicle = vehicle.replace(aero=rotoropt.Aero())
+        vehicle = vehicle.replace(aero=rotoropt.vehicle.Aero())
     model = rotoropt.Model(vehicle, rotor_inertia=False)
     omega = rotor_pattern(model)
     ours = rotoropt_trajectory(model, INITIAL_STATE, omega)

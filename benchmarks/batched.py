@@ -11,7 +11,7 @@ from collections.abc import Callable, Collection
 import numpy as np
 
 import rotoropt
-from rotoropt._fast_call import BoundFunction
+from rotoropt._util.fast_call import BoundFunction
 
 from . import peers
 from .speed import OPEN_LOOP_DT, VEHICLE, _row, _vehicle, measure
@@ -26,8 +26,8 @@ def batched(*, quick: bool = False, peers_here: Collection[str] = ()) -> list[di
     work = 2000 if quick else 20000  # vehicle-steps per repeat, at most 200 steps
     vehicle = _vehicle()
     model = rotoropt.Model(vehicle)
-    omega = rotoropt.hover_rotor_speeds(model)
-    step = rotoropt.explicit_rk_step(model.dynamics, OPEN_LOOP_DT)
+    omega = rotoropt.analysis.hover_rotor_speeds(model)
+    step = rotoropt.model.explicit_rk_step(model.dynamics, OPEN_LOOP_DT)
     rows = []
     torch_ok = {"rotorpy", "torch"} <= set(peers_here)
     for n in counts:

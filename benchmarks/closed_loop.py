@@ -50,16 +50,16 @@ def _rates(work: float, times: list[float]) -> dict:
 def _start(loop, model):
     """Plant and controller states hovering at the origin, as ``fly`` starts them."""
     import rotoropt
-    from rotoropt._fly import initial_controller_state, initial_state
+    from rotoropt.sim._fly import initial_controller_state, initial_state
 
     row = np.zeros(11)
     x = initial_state(model, None, row, loop.motors)
-    return x, initial_controller_state(loop, x, row, rotoropt.hover_rotor_speeds(model))
+    return x, initial_controller_state(loop, x, row, rotoropt.analysis.hover_rotor_speeds(model))
 
 
 def _kernel(loop, function, periods: int, model, gains):
     """The whole flight as one mapaccum call (what fly() does per chunk)."""
-    from rotoropt._fast_call import evaluate
+    from rotoropt._util.fast_call import evaluate
 
     run = function.mapaccum("bench", periods, 3)
     x, xc = _start(loop, model)
@@ -86,9 +86,9 @@ def _batch(loop, function, periods: int, count: int, model, gains):
     it: chunks of ``_batched`` (mapaccum over periods, mapped over flights, 2 threads),
     as long as ``fly_batch`` makes them, called through bound buffers, the states
     carried from chunk to chunk."""
-    from rotoropt._fast_call import BoundFunction
-    from rotoropt._fly import _CHUNK_SECONDS
-    from rotoropt._fly_batch import _CHUNK_COLUMNS, _batched
+    from rotoropt._util.fast_call import BoundFunction
+    from rotoropt.sim._batch import _CHUNK_COLUMNS, _batched
+    from rotoropt.sim._fly import _CHUNK_SECONDS
 
     chunk = max(1, min(int(round(_CHUNK_SECONDS / loop.period_time)), _CHUNK_COLUMNS // count))
     x, xc = _start(loop, model)
@@ -141,9 +141,9 @@ def _fly_batch(model, count: int, seconds: float, compiled: bool):
 
 def _measure(quick: bool) -> dict:
     import rotoropt
-    from rotoropt._closed_loop import ClosedLoop
-    from rotoropt._codegen import DEFAULT_FLAGS, compile_function
+    from rotoropt._util.codegen import DEFAULT_FLAGS, compile_function
     from rotoropt.references import step
+    from rotoropt.sim._closed_loop import ClosedLoop
 
     flags = QUICK_FLAGS if quick else DEFAULT_FLAGS
     model = rotoropt.Model(rotoropt.load_vehicle("hummingbird"))
@@ -271,7 +271,7 @@ def _markdown(results: dict, quick: bool) -> list[str]:
         "C from CasADi codegen, gcc "
         + " ".join(QUICK_FLAGS[:1] if quick else ("-O3", "-march=native", "-ffp-contract=off"))
         + ", loaded with `casadi.external`), called through buffers bound to numpy arrays "
-        "(`rotoropt._fast_call`; a plain CasADi call converts every number to and from `DM`). "
+        "(`rotoropt._util.fast_call`; a plain CasADi call converts every number to and from `DM`). "
         "The batch runs as `fly_batch` runs it: each flight's time loop `mapaccum`'d, mapped "
         "over the flights with 2 threads, in `fly_batch`'s chunks, with a 10 % mass dispersion, "
         f"{results['batch_seconds']:g} s flights. Steps/s: median (interquartile range) over the "

@@ -30,7 +30,7 @@ SECTION = "MPC"
 
 
 class _Timed:
-    """A :class:`rotoropt.Controller` that times every call of the controller it wraps."""
+    """A :class:`rotoropt.sim.Controller` that times every call of the controller it wraps."""
 
     def __init__(self, controller) -> None:
         self._controller = controller
@@ -86,7 +86,7 @@ def run(quick: bool = False) -> dict:
     A quick run flies 0.4 s on the SX virtual machine (no C compile), to check the code.
     """
     model = rotoropt.Model(rotoropt.load_vehicle("crazyflie"))
-    reference = rotoropt.circle(1.0, 5.0, center=(0.0, 0.0, -1.0))
+    reference = rotoropt.references.circle(1.0, 5.0, center=(0.0, 0.0, -1.0))
     duration = 0.4 if quick else 20.0
     compiled = False if quick else None
     case = f"crazyflie circle, {duration:g} s, 50 Hz, N = 20"

@@ -194,7 +194,7 @@ def hover_time_constant(model: rotoropt.Model) -> np.ndarray:
     holding voltages; used as rotorpy's first-order ``tau_m``.
     """
     n = model.n_rotors
-    omega = rotoropt.hover_rotor_speeds(model)
+    omega = rotoropt.analysis.hover_rotor_speeds(model)
     x = np.concatenate([np.zeros(12), omega])
     _, _, _, torque = model.wrench(x[:12], omega, np.zeros(3))
     volts = np.asarray(model.hold_voltage(omega, torque), dtype=float).ravel()

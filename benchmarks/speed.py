@@ -19,7 +19,7 @@ import casadi as ca
 import numpy as np
 
 import rotoropt
-from rotoropt._codegen import DEFAULT_FLAGS, compile_function
+from rotoropt._util.codegen import DEFAULT_FLAGS, compile_function
 
 from . import peers
 from .report import summary
@@ -58,7 +58,7 @@ def _row(what, tool, unit, stats, *, group="", peer=False) -> dict:
 
 
 def _vehicle() -> rotoropt.Vehicle:
-    return rotoropt.load_vehicle(VEHICLE).replace(aero=rotoropt.Aero())
+    return rotoropt.load_vehicle(VEHICLE).replace(aero=rotoropt.vehicle.Aero())
 
 
 def compiled_step(step: ca.Function, directory: Path, *, quick: bool = False) -> ca.Function:
@@ -96,10 +96,10 @@ def open_loop(*, quick: bool = False, peers_here: Collection[str] = ()) -> list[
     steps = 50 if quick else 2000
     vehicle = _vehicle()
     model = rotoropt.Model(vehicle)
-    omega = rotoropt.hover_rotor_speeds(model) * np.array([1.001, 0.999, 1.0005, 0.9995])
+    omega = rotoropt.analysis.hover_rotor_speeds(model) * np.array([1.001, 0.999, 1.0005, 0.9995])
     x0 = np.zeros(12)
     x0[2] = -1.0
-    step = rotoropt.explicit_rk_step(model.dynamics, OPEN_LOOP_DT)
+    step = rotoropt.model.explicit_rk_step(model.dynamics, OPEN_LOOP_DT)
     what = f"{VEHICLE}, RK4 dt = {OPEN_LOOP_DT * 1e3:g} ms"
     peer_what = what.replace("RK4", "own stepper")
     rows = []
@@ -192,7 +192,7 @@ def closed_loop_peers(*, quick: bool = False) -> list[dict]:
     steps = 50 if quick else 2000
     vehicle = _vehicle()
     model = rotoropt.Model(vehicle)
-    hover = rotoropt.hover_rotor_speeds(model)
+    hover = rotoropt.analysis.hover_rotor_speeds(model)
     rows = []
     what = f"{VEHICLE} hover hold, dt = {OPEN_LOOP_DT * 1e3:g} ms"
 

@@ -37,7 +37,7 @@ _STATES = np.random.default_rng(7).uniform(
 def _model(preset: str, *, aero: bool = False) -> rotoropt.Model:
     vehicle = peers.as_peers_model_it(rotoropt.load_vehicle(preset))
     return rotoropt.Model(
-        vehicle if aero else vehicle.replace(aero=rotoropt.Aero()), rotor_inertia=False
+        vehicle if aero else vehicle.replace(aero=rotoropt.vehicle.Aero()), rotor_inertia=False
     )
 
 
@@ -70,7 +70,7 @@ def test_conversion_keeps_altitude_and_climb_rate():
 @pytest.mark.parametrize("x", _STATES)
 def test_rotorpy_state_derivative_matches(preset, x):
     model = _model(preset)
-    omega = rotoropt.hover_rotor_speeds(model) * np.array([1.03, 0.98, 1.01, 0.97])
+    omega = rotoropt.analysis.hover_rotor_speeds(model) * np.array([1.03, 0.98, 1.01, 0.97])
     sim = peers.rotorpy_vehicle(model.vehicle)
     rates = sim.statedot(peers.to_rotorpy_state(x, omega), {"cmd_motor_speeds": omega}, 0.01)
     accel, rates_dot = _inertial_acceleration_up(model, x, omega)
@@ -82,7 +82,7 @@ def test_rotorpy_state_derivative_matches(preset, x):
 @pytest.mark.parametrize("x", _STATES)
 def test_multirotor_state_derivative_matches(x):
     model = _model("tarot-t18")
-    omega = rotoropt.hover_rotor_speeds(model) * np.linspace(0.95, 1.05, 8)
+    omega = rotoropt.analysis.hover_rotor_speeds(model) * np.linspace(0.95, 1.05, 8)
     # dt = 1e-12 makes multirotor round its derivative to 13 decimals, below the tolerance.
     sim = peers.multirotor_vehicle(model.vehicle, dt=1e-12)
     theirs = peers.from_multirotor_state(sim.dxdt_speeds(0.0, peers.to_multirotor_state(x), omega))

@@ -32,7 +32,7 @@ def trim_linearise(*, quick: bool = False) -> list[dict]:
     vehicle = _vehicle()
     model = rotoropt.Model(vehicle)
     what = f"{VEHICLE} hover trim + linearisation"
-    trimmer = rotoropt.Trimmer(model)
+    trimmer = rotoropt.analysis.Trimmer(model)
 
     def ours() -> int:
         for _ in range(repeats):
@@ -52,7 +52,7 @@ def trim_linearise(*, quick: bool = False) -> list[dict]:
         outputs=12,
         name=VEHICLE,
     )
-    guess = 1.1 * rotoropt.hover_rotor_speeds(model)
+    guess = 1.1 * rotoropt.analysis.hover_rotor_speeds(model)
 
     def theirs() -> int:
         for _ in range(repeats):

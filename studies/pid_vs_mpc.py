@@ -2,8 +2,8 @@
 
     python studies/pid_vs_mpc.py [--full] [--out DIR] [--quiet] [--only SCENARIO ...]
 
-The same as ``rotoropt compare``; the code lives in :mod:`rotoropt.comparison`
-(scenarios, controllers, runs, report), so the installed package carries it. The short
+The same as ``rotoropt compare``; the code lives in ``studies/comparison/``
+(scenarios, controllers, runs, report) and uses rotoropt's public API only. The short
 setting (default) flies the 2 m step, the acceptance circle and the hexacopter rotor
 failure with every controller in well under a minute and writes to
 ``./comparison-short``; ``--full`` flies all eight scenarios and writes
@@ -15,7 +15,7 @@ leaves the tuned PID out and says so.
 
 import sys
 
-from rotoropt.comparison import main
+from comparison import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -26,7 +26,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 import rotoropt
-from rotoropt._output import atomic_write_text, study_folder
+from rotoropt._util.output import atomic_write_text, study_folder
 
 SHORT_OUT = "trim-and-modes-short"
 
@@ -60,7 +60,7 @@ def hover_table(repeats: int) -> list[dict]:
         vehicle = rotoropt.load_vehicle(name)
         model = rotoropt.Model(vehicle)
         point = rotoropt.trim(model)
-        b_f, f_max = rotoropt.thrust_allocation(model)
+        b_f, f_max = rotoropt.analysis.thrust_allocation(model)
         build, cold, iterations = cold_trim_time(vehicle, repeats)
         system = rotoropt.linearize(model, point, inputs="voltage")
         rows.append(
@@ -78,9 +78,11 @@ def hover_table(repeats: int) -> list[dict]:
                 "iterations": iterations,
                 "model_build_ms": 1e3 * build,
                 "cold_trim_ms": 1e3 * cold,
-                "motor_time_constant_ms": float(1e3 * rotoropt.motor_time_constants(system).mean()),
-                "acai": rotoropt.acai(model),
-                "controllability_margin": rotoropt.controllability(system).margin,
+                "motor_time_constant_ms": float(
+                    1e3 * rotoropt.analysis.motor_time_constants(system).mean()
+                ),
+                "acai": rotoropt.analysis.acai(model),
+                "controllability_margin": rotoropt.analysis.controllability(system).margin,
                 "poles": [[e.real, e.imag] for e in np.linalg.eigvals(np.asarray(system.A))],
             }
         )
@@ -118,16 +120,16 @@ def shaft_power(model: rotoropt.Model, point) -> dict:
 def sweep(vehicle: rotoropt.Vehicle, conditions: list[dict]) -> list[dict]:
     """Trims of ``vehicle`` over flight conditions, with the power before issue 12."""
     model = rotoropt.Model(vehicle)
-    before = rotoropt.Trimmer(rotoropt.Model(_without_diameter(vehicle)))
-    trimmer = rotoropt.Trimmer(model)
+    before = rotoropt.analysis.Trimmer(rotoropt.Model(_without_diameter(vehicle)))
+    trimmer = rotoropt.analysis.Trimmer(model)
     rows = []
     for condition in conditions:
-        point = trimmer.solve(rotoropt.FlightCondition(**condition))
+        point = trimmer.solve(rotoropt.analysis.FlightCondition(**condition))
         rows.append(
             {
                 **condition,
                 "power": point.power,
-                "power_kq_only": before.solve(rotoropt.FlightCondition(**condition)).power,
+                "power_kq_only": before.solve(rotoropt.analysis.FlightCondition(**condition)).power,
                 "pitch_deg": math.degrees(point.pitch),
                 "thrust": point.total_thrust,
                 "rotor_speed": float(point.rotor_speed.mean()),
@@ -172,8 +174,8 @@ def failure_tables() -> dict:
     for label, vehicle in (("PNPNPN", preset), ("PPNNPN", ppnnpn)):
         model = rotoropt.Model(vehicle)
         tables[label] = {
-            "healthy": rotoropt.acai(model),
-            "failures": [row.to_dict() for row in rotoropt.failure_analysis(model)],
+            "healthy": rotoropt.analysis.acai(model),
+            "failures": [row.to_dict() for row in rotoropt.analysis.failure_analysis(model)],
         }
         progress(f"failures {label}: healthy ACAI {tables[label]['healthy']:.4f}")
     return tables

@@ -40,10 +40,10 @@ import numpy as np
 from matplotlib.figure import Figure
 
 import rotoropt
-from rotoropt._output import atomic_write_text, study_folder
-from rotoropt._robustness import loop_responses
-from rotoropt._tuning import tuning_problem
-from rotoropt._tuning_baseline import tune_derivative_free
+from rotoropt._util.output import atomic_write_text, study_folder
+from rotoropt.pid._margins import loop_responses
+from rotoropt.tuning._baseline import tune_derivative_free
+from rotoropt.tuning._tune import tuning_problem
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT_OUT = "tune-pid-short"
@@ -91,17 +91,38 @@ def checks(name: str, scale: float) -> list[tuple]:
     """``(label, vehicle, reference, duration, disturbances, steady_after)`` off-objective
     flights; ``scale`` shortens them (the short setting)."""
     vehicle = rotoropt.load_vehicle(name)
-    calm = vehicle.replace(aero=rotoropt.Aero())
-    heavy = rotoropt.Disturbances(mismatch=rotoropt.Mismatch(mass_scale=1.2))
+    calm = vehicle.replace(aero=rotoropt.vehicle.Aero())
+    heavy = rotoropt.Disturbances(mismatch=rotoropt.disturbances.Mismatch(mass_scale=1.2))
     out = [
-        ("circle 0.2 Hz, no drag", calm, rotoropt.circle(1.0, 5.0, center=CENTER), 15, None, 5),
-        ("2 m step", vehicle, rotoropt.step((2.0, 0.0, -1.0), start=CENTER), 6, None, 3),
-        ("circle, mass +20 %", vehicle, rotoropt.circle(1.0, 5.0, center=CENTER), 15, heavy, 5),
-        ("circle 2.6 s", vehicle, rotoropt.circle(1.0, 2.6, center=CENTER), 10.4, None, 2.6),
+        (
+            "circle 0.2 Hz, no drag",
+            calm,
+            rotoropt.references.circle(1.0, 5.0, center=CENTER),
+            15,
+            None,
+            5,
+        ),
+        ("2 m step", vehicle, rotoropt.references.step((2.0, 0.0, -1.0), start=CENTER), 6, None, 3),
+        (
+            "circle, mass +20 %",
+            vehicle,
+            rotoropt.references.circle(1.0, 5.0, center=CENTER),
+            15,
+            heavy,
+            5,
+        ),
+        (
+            "circle 2.6 s",
+            vehicle,
+            rotoropt.references.circle(1.0, 2.6, center=CENTER),
+            10.4,
+            None,
+            2.6,
+        ),
     ]
     if vehicle.n_rotors > 4:
-        fault = rotoropt.Disturbances(faults=(rotoropt.RotorFault(0, at=1.0),))
-        out.append(("rotor 1 fails at 1 s", vehicle, rotoropt.hold(CENTER), 6, fault, 1))
+        fault = rotoropt.Disturbances(faults=(rotoropt.disturbances.RotorFault(0, at=1.0),))
+        out.append(("rotor 1 fails at 1 s", vehicle, rotoropt.references.hold(CENTER), 6, fault, 1))
     return [(a, b, c, d * scale, e, f * scale) for a, b, c, d, e, f in out]
 
 
@@ -354,7 +375,7 @@ def markdown(rows: list[dict], setting: dict, full: bool, elapsed: float) -> str
         "defaults of the table above); position RMSE over the "
         "whole flight and after the ramp-in, step or failure (steady), and the 2 % settling "
         "time of the step. Circles: r = 1 m, centre 1 m up, rate ramped in over one period; "
-        "no drag: `vehicle.replace(aero=rotoropt.Aero())`; mass +20 %: "
+        "no drag: `vehicle.replace(aero=rotoropt.vehicle.Aero())`; mass +20 %: "
         "`Disturbances(mismatch=Mismatch(mass_scale=1.2))` (the plant is heavier, the "
         "controller keeps the nominal mass).",
         "",

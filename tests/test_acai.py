@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from scipy.optimize import linprog
 
 import rotoropt
-from rotoropt import acai, failure_analysis, thrust_allocation
+from rotoropt.analysis import acai, failure_analysis, thrust_allocation
 
 DATA = Path(__file__).parent / "data"
 
@@ -24,10 +24,10 @@ def _paper_hexacopter(spins):
     k_e, resistance = 0.01, 0.1
     # Supply voltage at which the motor's steady speed against k_q Omega^2 is omega_max.
     v_max = (k_q * omega_max**2 + k_e**2 / resistance * omega_max) * resistance / k_e
-    motor = rotoropt.Motor(k_e=k_e, resistance=resistance, rotor_inertia=1e-5, v_max=v_max)
-    propeller = rotoropt.Propeller(k_thrust=k_t, k_torque=k_q)
+    motor = rotoropt.vehicle.Motor(k_e=k_e, resistance=resistance, rotor_inertia=1e-5, v_max=v_max)
+    propeller = rotoropt.vehicle.Propeller(k_thrust=k_t, k_torque=k_q)
     rotors = tuple(
-        rotoropt.Rotor(
+        rotoropt.vehicle.Rotor(
             arm=0.275, angle=math.radians(60 * i), spin=s, propeller=propeller, motor=motor
         )
         for i, s in enumerate(spins)

@@ -16,9 +16,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import rotoropt
-from rotoropt import Aero
-from rotoropt._aero import magnitude
 from rotoropt.physics import body_drag
+from rotoropt.physics._aero import magnitude
+from rotoropt.vehicle import Aero
 
 # |v| is sqrt(v . v) exactly (guarded only at v = 0): the drag is c |v| v to rounding.
 # sqrt, three products and two sums each round once: a few 1e-16 relative; 1e-14 is ~50 ulp.
@@ -47,7 +47,7 @@ def base():
 
 def test_off_by_default(base):
     model = rotoropt.Model(base)
-    omega = rotoropt.hover_rotor_speeds(model)
+    omega = rotoropt.analysis.hover_rotor_speeds(model)
     force, moment = _wrench(model, _state(u=7.0, v=-3.0, r=2.0), omega, wind=(4.0, 1.0, 0.0))
     # Without aero coefficients airspeed changes nothing: only thrust, no moment.
     np.testing.assert_allclose(force[:2], 0.0, atol=1e-15)
@@ -121,7 +121,7 @@ def test_parameter_vector_carries_aero(base):
 
 
 def test_vehicle_file_aero_table(tmp_path, base):
-    text = (resources.files("rotoropt") / "presets" / "racer-5in.toml").read_text()
+    text = (resources.files("rotoropt.vehicle") / "presets" / "racer-5in.toml").read_text()
     path = tmp_path / "racer_drag.toml"
     path.write_text(text + "\n[aero]\ndrag = [0.1, 0.2, 0.3]\nrotor_drag = 1e-4\n")
     vehicle = rotoropt.load_vehicle(path)

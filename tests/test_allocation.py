@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 import rotoropt
-from rotoropt import AllocationError, allocate, allocation_inverse, hover_rotor_speeds
+from rotoropt.analysis import allocate, allocation_inverse, hover_rotor_speeds
+from rotoropt.errors import AllocationError
 
 PRESETS = rotoropt.preset_names()
 

@@ -14,7 +14,9 @@ from bad_inputs import CLI_CASES
 from cli_helpers import exit_code
 
 import rotoropt
-from rotoropt import _closed_loop, _export, _tuning
+from rotoropt.export import _c_code as _export
+from rotoropt.sim import _closed_loop as _closed_loop
+from rotoropt.tuning import _tune as _tuning
 
 # The quad every API case uses: a Model built once for the module (an API-only cost).
 QUAD = "crazyflie"
@@ -58,7 +60,7 @@ def test_cli_refuses_cleanly_before_work(traps, tmp, capsys, argv, fragment):
 
 def _fly(**kwargs):
     options = {"duration": 1.0, **kwargs}
-    reference = options.pop("reference", rotoropt.hold((0, 0, -1)))
+    reference = options.pop("reference", rotoropt.references.hold((0, 0, -1)))
     return rotoropt.fly(QUAD, reference, **options)
 
 
@@ -73,37 +75,55 @@ API_CASES = [
     ("fly disturbances=str", lambda: _fly(disturbances="wind"), "expected a Disturbances"),
     (
         "fly fault on rotor 4",
-        lambda: _fly(disturbances=rotoropt.Disturbances(faults=(rotoropt.RotorFault(4),))),
+        lambda: _fly(
+            disturbances=rotoropt.Disturbances(faults=(rotoropt.disturbances.RotorFault(4),))
+        ),
         "has rotors 0..3",
     ),
     (
         "fly fault after the end",
-        lambda: _fly(disturbances=rotoropt.Disturbances(faults=(rotoropt.RotorFault(0, 3.0),))),
+        lambda: _fly(
+            disturbances=rotoropt.Disturbances(faults=(rotoropt.disturbances.RotorFault(0, 3.0),))
+        ),
         "would never happen",
     ),
     (
         "fly gust after the end",
-        lambda: _fly(disturbances=rotoropt.Disturbances(gust=rotoropt.Gust((1, 0, 0), 2.0))),
+        lambda: _fly(
+            disturbances=rotoropt.Disturbances(gust=rotoropt.disturbances.Gust((1, 0, 0), 2.0))
+        ),
         "starts after the 1 s flight",
     ),
     ("fly x0 shape", lambda: _fly(x0=[0.0] * 5), "x0 = "),
     ("fly x0 nan", lambda: _fly(x0=[math.nan] * 12), "x0 = "),
     ("fly controller", lambda: _fly(controller="lqr"), "controller = 'lqr'"),
-    ("fly vehicle=None", lambda: rotoropt.fly(None, rotoropt.hold(), duration=1), "vehicle = "),
+    (
+        "fly vehicle=None",
+        lambda: rotoropt.fly(None, rotoropt.references.hold(), duration=1),
+        "vehicle = ",
+    ),
     ("default_gains dt=-1", lambda: rotoropt.default_gains(QUAD, dt=-1), "dt = -1"),
     ("default_gains dt=0", lambda: rotoropt.default_gains(QUAD, dt=0), "dt = 0"),
     ("default_gains rate", lambda: rotoropt.default_gains(QUAD, outer_rate=0), "outer_rate"),
     ("trim yaw=90", lambda: rotoropt.trim(QUAD, yaw=90), "more than a full turn"),
     ("trim heading=-7", lambda: rotoropt.trim(QUAD, heading=-7), "more than a full turn"),
     ("trim yaw=nan", lambda: rotoropt.trim(QUAD, yaw=math.nan), "finite angle"),
-    ("hold yaw=90", lambda: rotoropt.hold((0, 0, -1), yaw=90), "math.radians(90"),
+    ("hold yaw=90", lambda: rotoropt.references.hold((0, 0, -1), yaw=90), "math.radians(90"),
     (
         "min_snap yaw=90",
-        lambda: rotoropt.min_snap([(0, 0, -1), (1, 0, -1)], [0, 2], yaw=90),
+        lambda: rotoropt.references.min_snap([(0, 0, -1), (1, 0, -1)], [0, 2], yaw=90),
         "math.radians(90",
     ),
-    ("step start_yaw=-10", lambda: rotoropt.step((1, 0, 0), start_yaw=-10), "start_yaw = -10"),
-    ("waypoints yaw=45", lambda: rotoropt.waypoints([(0, 0, 0), (1, 0, 0)], yaw=45), "45"),
+    (
+        "step start_yaw=-10",
+        lambda: rotoropt.references.step((1, 0, 0), start_yaw=-10),
+        "start_yaw = -10",
+    ),
+    (
+        "waypoints yaw=45",
+        lambda: rotoropt.references.waypoints([(0, 0, 0), (1, 0, 0)], yaw=45),
+        "45",
+    ),
     ("trim vehicle=123", lambda: rotoropt.trim(123), "vehicle = 123"),
     ("trim unknown preset", lambda: rotoropt.trim("nope"), "neither a vehicle file"),
     ("tune duration=-1", lambda: rotoropt.tune_pid(QUAD, duration=-1), "duration = -1"),

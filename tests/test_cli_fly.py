@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from cli_helpers import exit_code
 
-from rotoropt import _codegen
+from rotoropt._util import codegen as _codegen
 from rotoropt.cli import main
 
 DATA = Path(__file__).parent / "data"

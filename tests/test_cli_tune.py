@@ -2,8 +2,8 @@
 
 import json
 
-from rotoropt._gains import load_gains
 from rotoropt.cli import main
+from rotoropt.pid._gains import load_gains
 
 
 def test_tune_writes_gains_and_json(tmp_path, capsys):

@@ -5,7 +5,7 @@ from pathlib import Path
 import numpy as np
 
 import rotoropt
-from rotoropt._figure_of_merit import figure_of_merit
+from rotoropt.analysis._figure_of_merit import figure_of_merit
 from rotoropt.cli import main
 
 DATA = Path(__file__).parent / "data"
@@ -25,7 +25,7 @@ def test_show_prints_allocation_and_hover_speeds(capsys, models):
     model = models("crazyflie")
     for row in model.allocation:
         assert "  ".join(f"{v:11.4e}" for v in row) in out
-    for omega in rotoropt.hover_rotor_speeds(model):
+    for omega in rotoropt.analysis.hover_rotor_speeds(model):
         assert f"{omega:12.1f}" in out
     assert "mass          0.03 kg" in out and "kg m^2" in out
 

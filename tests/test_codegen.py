@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 import rotoropt
-from rotoropt import _codegen
-from rotoropt._fly import fly, initial_controller_state, initial_state, loop_for
-from rotoropt._gains import default_gains
+from rotoropt._util import codegen as _codegen
+from rotoropt.pid._gains import default_gains
 from rotoropt.references import step
+from rotoropt.sim._fly import fly, initial_controller_state, initial_state, loop_for
 
 pytestmark = pytest.mark.skipif(_codegen.compiler() is None, reason="no C compiler")
 
@@ -44,7 +44,7 @@ def _python_loop(model, reference, duration):
     start = refs[0].copy()
     start[0:3] = reference.step_from
     x = initial_state(model, None, start, True)
-    xc = initial_controller_state(loop, x, start, rotoropt.hover_rotor_speeds(model))
+    xc = initial_controller_state(loop, x, start, rotoropt.analysis.hover_rotor_speeds(model))
     totals, states = np.zeros(2), [x]
     p = model.parameters.values
     for j in range(periods):
@@ -123,7 +123,7 @@ def test_without_compiler_falls_back_to_the_vm(model, monkeypatch):
 
 def test_compile_error_is_reported(model, monkeypatch, tmp_path):
     loop = loop_for(model, default_gains(model), 1e-3, True, log=True)
-    with pytest.raises(rotoropt.CompileError, match="failed"):
+    with pytest.raises(rotoropt.errors.CompileError, match="failed"):
         _codegen.compile_function(loop.period, flags=("-no-such-flag",), directory=tmp_path)
 
 
@@ -131,8 +131,9 @@ def test_rotor_inertia_on_and_off_never_share_a_library(model):
     """Same Function name, other equations: the cache key (the generated C) tells them apart,
     and each compiled Function evaluates as its own model."""
     without = rotoropt.Model(model.vehicle, rotor_inertia=False)
+    hover = rotoropt.analysis.hover_rotor_speeds(model)
     x = np.concatenate([[0, 0, 0, 1, 0, 0, 0.1, 0.2, 0.3, 1.0, -2.0, 0.5],
-                        rotoropt.hover_rotor_speeds(model) * [1.1, 0.9, 1.0, 1.0]])  # fmt: skip
+                        hover * [1.1, 0.9, 1.0, 1.0]])  # fmt: skip
     volts = 0.6 * model.v_max
     libraries, outputs = set(), []
     for m in (model, without):

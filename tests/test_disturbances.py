@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 import rotoropt
-from rotoropt import Disturbances, Gust, Mismatch, RotorFault, SensorNoise, Turbulence
+from rotoropt import Disturbances
+from rotoropt.disturbances import Gust, Mismatch, RotorFault, SensorNoise, Turbulence
 
 
 @pytest.fixture(scope="module")

@@ -1,8 +1,9 @@
 """Dryden turbulence against MIL-F-8785C: spectra, variances, correlations, axes, sampling.
 
-The oracles are the standard's formulas, written out here from the standard (not taken from
-``rotoropt._dryden``): the one-sided spatial PSDs ``Phi(Omega)`` and the correlation functions
-they transform to, ``rho_u = exp(-xi / L)`` and ``rho_v = exp(-xi / L) (1 - xi / (2 L))``.
+The oracles are the standard's formulas, written out here from the standard (not taken
+from ``rotoropt.disturbances._dryden``): the one-sided spatial PSDs ``Phi(Omega)`` and
+the correlation functions they transform to, ``rho_u = exp(-xi / L)`` and
+``rho_v = exp(-xi / L) (1 - xi / (2 L))``.
 """
 
 import math
@@ -12,8 +13,8 @@ import pytest
 from scipy.integrate import quad
 from scipy.signal import welch
 
-from rotoropt import Turbulence
-from rotoropt._dryden import exact_step, shaping_filter, stationary_covariance
+from rotoropt.disturbances import Turbulence
+from rotoropt.disturbances._dryden import exact_step, shaping_filter, stationary_covariance
 
 SIGMA = np.array([1.0, 2.0, 0.5])  # m/s, (u, v, w)
 LENGTH = np.array([2.0, 2.0, 1.0])  # m

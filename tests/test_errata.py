@@ -49,7 +49,7 @@ def test_erratum_2_velocity_equation_is_force_over_mass(models):
     model = models("hummingbird")  # has body drag
     x = np.zeros(12)
     x[3] = 5.0  # m/s forward, so the drag force is along -b1
-    omega = rotoropt.hover_rotor_speeds(model)
+    omega = rotoropt.analysis.hover_rotor_speeds(model)
     m, g = model.vehicle.mass, model.vehicle.gravity
     one, two = _at_mass(model, x, omega, m), _at_mass(model, x, omega, 2 * m)
     assert one[3] < 0
@@ -86,12 +86,12 @@ def test_erratum_4_allocation_is_four_by_n_with_a_yaw_row(models):
     k_torque = np.array([r.propeller.k_torque for r in model.vehicle.rotors])
     np.testing.assert_allclose(a[3], -np.array(model.spin) * k_torque, rtol=1e-15)
     # No square inverse for p = 6, but bounded least squares gives any feasible wrench.
-    with pytest.raises(rotoropt.AllocationError, match="has no inverse"):
-        rotoropt.allocation_inverse(model)
+    with pytest.raises(rotoropt.errors.AllocationError, match="has no inverse"):
+        rotoropt.analysis.allocation_inverse(model)
     wanted = [model.vehicle.weight, 0.0, 0.0, 0.05]
-    np.testing.assert_allclose(rotoropt.allocate(model, wanted).wrench, wanted, atol=1e-9)
+    np.testing.assert_allclose(rotoropt.analysis.allocate(model, wanted).wrench, wanted, atol=1e-9)
     # sqrt(A^-1 D) of a wrench that needs negative Omega^2 would be NaN; the bounds give 0.
-    omega = rotoropt.allocate(model, [0.0, 0.0, 0.0, 0.05]).omega
+    omega = rotoropt.analysis.allocate(model, [0.0, 0.0, 0.0, 0.05]).omega
     assert np.all(np.isfinite(omega)) and np.all(omega >= 0)
 
 
@@ -125,7 +125,7 @@ def test_erratum_6_rotor_momentum_enters_the_euler_equation():
     article = rotoropt.Model(vehicle, rotor_inertia=False)
     x = np.zeros(12)
     x[6:12] = [PHI, THETA, PSI, 1.2, -0.7, 0.4]
-    omega = rotoropt.hover_rotor_speeds(corrected) * np.array([1.1, 0.95, 1.05, 0.9])
+    omega = rotoropt.analysis.hover_rotor_speeds(corrected) * np.array([1.1, 0.95, 1.05, 0.9])
     rates = x[9:12]
     inertia = vehicle.inertia_matrix
     moment = np.asarray(corrected.wrench(x, omega, np.zeros(3))[1], dtype=float).ravel()

@@ -18,12 +18,12 @@ from cli_helpers import exit_code
 
 import rotoropt
 from rotoropt import cli
-from rotoropt._cli_export import _KINDS
-from rotoropt._closed_loop import ClosedLoop
-from rotoropt._errors import ExportError
-from rotoropt._export import EXPORT_KINDS, export_c
-from rotoropt._fly import initial_controller_state, initial_state
-from rotoropt._gains import default_gains, load_gains, save_gains
+from rotoropt.cli._export import _KINDS
+from rotoropt.errors import ExportError
+from rotoropt.export._c_code import EXPORT_KINDS, export_c
+from rotoropt.pid._gains import default_gains, load_gains, save_gains
+from rotoropt.sim._closed_loop import ClosedLoop
+from rotoropt.sim._fly import initial_controller_state, initial_state
 
 VEHICLES = ("crazyflie", "hexacopter")
 CASES = [(v, k) for v in VEHICLES for k in EXPORT_KINDS]
@@ -196,7 +196,7 @@ def test_documented_ports_match_the_functions(exports, vehicle, kind):
     for port in result.signatures[0].inputs:
         if port.name in ("x", "y"):
             names = [entry.split()[0] for entry in port.entries[:12]]
-            assert names == list(rotoropt.STATE_NAMES)  # CONVENTIONS.md order
+            assert names == list(rotoropt.model.STATE_NAMES)  # CONVENTIONS.md order
 
 
 def test_gains_file_sets_the_example_gains_and_rates(tmp_path, models):

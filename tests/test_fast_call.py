@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rotoropt._fast_call import BoundFunction, BufferedFunction, evaluate
+from rotoropt._util.fast_call import BoundFunction, BufferedFunction, evaluate
 
 
 def _affine():

@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 
 import rotoropt
-from rotoropt._disturbances import Disturbances, RotorFault
-from rotoropt._errors import GimbalLockError, SimulationError
-from rotoropt._fly import Controller, fly
-from rotoropt._fly_batch import fly_batch
-from rotoropt._gains import default_gains
+from rotoropt.disturbances._models import Disturbances, RotorFault
+from rotoropt.errors import GimbalLockError, SimulationError
+from rotoropt.pid._gains import default_gains
 from rotoropt.references import circle, hold, step
+from rotoropt.sim._batch import fly_batch
+from rotoropt.sim._fly import Controller, fly
 
 VEHICLES = [
     *rotoropt.preset_names(),
@@ -124,7 +124,12 @@ def test_result_columns_exports_and_metrics(models, tmp_path):
         "saturated_fraction",
     }
     assert metrics["energy"] > 0 and metrics["settling_time"] is None
-    assert result.plot(tmp_path / "f.png") is not None and (tmp_path / "f.png").stat().st_size
+    from rotoropt.plotting import plot_flight
+
+    assert plot_flight(result, path=tmp_path / "f.png") is not None
+    assert (tmp_path / "f.png").stat().st_size > 1000
+    with pytest.warns(DeprecationWarning, match="rotoropt.plotting.plot_flight"):
+        assert result.plot() is not None  # the old method, for one release
 
 
 def test_ideal_actuators(models):
@@ -165,7 +170,7 @@ class _HoverPd:
         self.reference = reference
 
     def reset(self, model, x0):
-        self.hover = rotoropt.hover_rotor_speeds(model)
+        self.hover = rotoropt.analysis.hover_rotor_speeds(model)
         self.calls = 0
 
     def __call__(self, t, measured, reference):
@@ -229,14 +234,16 @@ def test_batch_over_several_chunks_with_time_varying_inputs(models, monkeypatch)
     # Chunks of 7 periods (and a remainder of 3): each chunk must pick up every input at
     # the right flight and period and carry the states on. Gust, rotor fault and noise vary
     # in time and differ per flight, so a mixed-up column shows as a different path.
-    import rotoropt._fly_batch as batch_module
+    import rotoropt.sim._batch as batch_module
 
     monkeypatch.setattr(batch_module, "_CHUNK_COLUMNS", 3 * 7)
     model = models("hummingbird")
     disturbances = [
-        Disturbances(gust=rotoropt.Gust(amplitude=(3.0, 0, 0), start=0.05, duration=0.1)),
+        Disturbances(
+            gust=rotoropt.disturbances.Gust(amplitude=(3.0, 0, 0), start=0.05, duration=0.1)
+        ),
         Disturbances(faults=RotorFault(rotor=2, at=0.12, effectiveness=0.8)),
-        Disturbances(noise=rotoropt.SensorNoise(position=1e-3), seed=3),
+        Disturbances(noise=rotoropt.disturbances.SensorNoise(position=1e-3), seed=3),
     ]
     references = [step((1.0, 0, 0)), hold(), circle(0.5, 3.0)]
     batch = fly_batch(model, references, disturbances=disturbances, duration=0.17, compiled=False)
@@ -269,8 +276,8 @@ def test_crazyflie_circle_tracks_within_a_centimetre():
     aerodynamic effects, default gains, motor dynamics. Velocity, acceleration and the
     attitude-rate (jerk) feed-forward leave only the one-outer-period delay of the jerk
     estimate, well under 1 cm (measured ~0.8 mm)."""
-    vehicle = rotoropt.load_vehicle("crazyflie").replace(aero=rotoropt.Aero())
-    flight = rotoropt.fly(vehicle, rotoropt.circle(1.0, 5.0), duration=15.0)
+    vehicle = rotoropt.load_vehicle("crazyflie").replace(aero=rotoropt.vehicle.Aero())
+    flight = rotoropt.fly(vehicle, rotoropt.references.circle(1.0, 5.0), duration=15.0)
     assert flight.metrics().rmse < 0.01
 
 
@@ -285,7 +292,7 @@ def test_crazyflie_circle_tracks_within_a_centimetre():
     ],
 )
 def test_drag_feedforward_tracks_circles_as_shipped(name, radius, period, duration, bound):
-    flight = rotoropt.fly(name, rotoropt.circle(radius, period), duration=duration)
+    flight = rotoropt.fly(name, rotoropt.references.circle(radius, period), duration=duration)
     assert flight.metrics().rmse < bound
 
 
@@ -294,7 +301,7 @@ def test_tilt_limit_holds_on_a_figure_eight_beyond_reach():
     asks for more than the combined-tilt limit (to rounding), and the flight stays within
     1.5 deg of it: the jerk feed-forward is carried through the limit (before, it drove the
     Crazyflie to 41.6 deg; 36.3 deg now, the rest is the attitude loop's tracking lag)."""
-    flight = rotoropt.fly("crazyflie", rotoropt.figure_eight(1.5, 3.0), duration=8.0)
+    flight = rotoropt.fly("crazyflie", rotoropt.references.figure_eight(1.5, 3.0), duration=8.0)
     limit = default_gains(rotoropt.Model(rotoropt.load_vehicle("crazyflie")))["max_tilt"]
     att = flight.internals["attitude_ref"]
     assert np.max(np.arccos(np.cos(att[:, 0]) * np.cos(att[:, 1]))) <= limit + 1e-9

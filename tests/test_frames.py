@@ -15,6 +15,7 @@ from rotoropt.physics import (
     rotation_body_from_inertial,
     rotation_inertial_from_body,
     skew,
+    wrap_angle,
 )
 
 # Angles away from gimbal lock (|theta| < 89 deg), where W is finite.
@@ -114,3 +115,26 @@ def test_skew_is_the_cross_product(values):
     a, b = np.array(values[:3]), np.array(values[3:])
     # Products of numbers up to 10: rounding of order 100 ulps of 1.
     np.testing.assert_allclose(_num(skew(a)) @ b, np.cross(a, b), rtol=0, atol=1e-13)
+
+
+@given(st.floats(-1e3, 1e3, allow_nan=False))
+def test_wrap_angle_is_the_same_angle_in_the_half_open_turn(angle):
+    wrapped = wrap_angle(angle)
+    assert -math.pi <= wrapped <= math.pi  # (-pi, pi] within one rounding at the ends
+    # The same direction: 1e-12 rad covers the round-off of 2 pi k for |angle| <= 1e3.
+    assert math.isclose(math.cos(wrapped), math.cos(angle), abs_tol=1e-12)
+    assert math.isclose(math.sin(wrapped), math.sin(angle), abs_tol=1e-12)
+    if abs(angle) < math.pi - 1e-12:
+        assert wrapped == angle  # inside: unchanged, bit for bit
+
+
+def test_wrap_angle_agrees_on_numbers_arrays_and_casadi():
+    angles = np.array([-3 * math.pi, -math.pi, 0.0, math.pi, 1.5 * math.pi, 10.0])
+    expected = [math.pi, math.pi, 0.0, math.pi, -0.5 * math.pi, 10.0 - 4 * math.pi]
+    np.testing.assert_allclose(wrap_angle(angles), expected, atol=1e-15)
+    symbol = ca.SX.sym("a")
+    function = ca.Function("wrap", [symbol], [wrap_angle(symbol)])
+    np.testing.assert_array_equal(np.asarray(function(angles)).ravel(), wrap_angle(angles))
+    # The derivative of a wrap is 1 (away from the jump), which the NMPC's gradients use.
+    slope = ca.Function("slope", [symbol], [ca.jacobian(wrap_angle(symbol), symbol)])
+    assert float(slope(2.0)) == 1.0

@@ -6,8 +6,15 @@ import numpy as np
 import pytest
 
 import rotoropt
-from rotoropt._errors import GainsError
-from rotoropt._gains import GAIN_NAMES, PidGains, default_gains, gain_layout, load_gains, save_gains
+from rotoropt.errors import GainsError
+from rotoropt.pid._gains import (
+    GAIN_NAMES,
+    PidGains,
+    default_gains,
+    gain_layout,
+    load_gains,
+    save_gains,
+)
 
 VEHICLES = [*rotoropt.preset_names(), "fly_uneven_quad", "fly_hex_ppnnpn", "fly_octo"]
 

@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from scipy.optimize import brentq
 
 import rotoropt
-from rotoropt._inflow import _flow_residual, induced_ratio
+from rotoropt.physics._inflow import _flow_residual, induced_ratio
 
 _MU2, _ETA = ca.SX.sym("mu2"), ca.SX.sym("eta")
 _RATIO = ca.Function("ratio", [_MU2, _ETA], [induced_ratio(_MU2, _ETA)])
@@ -49,7 +49,7 @@ def _loads(model, state, omega):
 def test_hover_torque_is_exactly_the_calibration(models, name):
     model = models(name)
     assert model.momentum_rotors == tuple(range(model.n_rotors))  # every preset has a diameter
-    omega = rotoropt.hover_rotor_speeds(model) * np.linspace(0.7, 1.3, model.n_rotors)
+    omega = rotoropt.analysis.hover_rotor_speeds(model) * np.linspace(0.7, 1.3, model.n_rotors)
     _, moment, _, torque = _loads(model, np.zeros(12), omega)
     # Still air: lambda = 1 exactly (the Newton start is the root), so no rounding at all.
     np.testing.assert_array_equal(torque, model.k_torque * omega**2)
@@ -61,7 +61,7 @@ def test_hover_torque_is_exactly_the_calibration(models, name):
 def test_ideal_climb_power(models, climb, scale):
     # Axial climb of a level disc, no drag: dP = T (v_c/2 + sqrt(v_c^2/4 + v_h^2) - v_h).
     model = models("hummingbird")
-    omega = scale * rotoropt.hover_rotor_speeds(model)
+    omega = scale * rotoropt.analysis.hover_rotor_speeds(model)
     state = np.zeros(12)
     state[5] = -climb  # w < 0: moving up (FRD)
     _, _, thrust, torque = _loads(model, state, omega)
@@ -78,7 +78,7 @@ def test_induced_power_falls_with_forward_speed_as_glauert_predicts(models, spee
     # Level disc moving horizontally (eta = 0): lambda^4 + mu^2 lambda^2 = 1, so
     # v_i/v_h = sqrt((sqrt(mu^4 + 4) - mu^2) / 2), which falls towards v_h / mu.
     model = models("hummingbird")
-    omega = rotoropt.hover_rotor_speeds(model)
+    omega = rotoropt.analysis.hover_rotor_speeds(model)
     state = np.zeros(12)
     state[3] = speed
     induced, hover, axial = (np.asarray(a).ravel() for a in model.inflow(state, omega, 0))
@@ -193,7 +193,7 @@ def test_smooth_through_the_vortex_ring():
 def test_rotor_without_diameter_keeps_quadratic_torque(models):
     model = models("hummingbird:no-diameter")
     assert model.momentum_rotors == ()
-    omega = rotoropt.hover_rotor_speeds(model)
+    omega = rotoropt.analysis.hover_rotor_speeds(model)
     state = np.zeros(12)
     state[3], state[5] = 6.0, -2.0
     _, _, _, torque = _loads(model, state, omega)
@@ -216,7 +216,7 @@ def test_climb_costs_power_in_the_trim(models):
 
 
 def _preset_text(name: str) -> str:
-    return (resources.files("rotoropt") / "presets" / f"{name}.toml").read_text("utf-8")
+    return (resources.files("rotoropt.vehicle") / "presets" / f"{name}.toml").read_text("utf-8")
 
 
 def test_vehicle_file_diameter_and_density(tmp_path):
@@ -228,7 +228,7 @@ def test_vehicle_file_diameter_and_density(tmp_path):
     thin = tmp_path / "thin.toml"
     thin.write_text(raw.replace("diameter = 0.20", "diameter = 0.20\nair_density = 1.0"))
     thin_model = rotoropt.Model(rotoropt.load_vehicle(thin))
-    omega = rotoropt.hover_rotor_speeds(thin_model)
+    omega = rotoropt.analysis.hover_rotor_speeds(thin_model)
     _, hover, _ = thin_model.inflow(np.zeros(12), omega, 0)
     thrust = thin_model.k_thrust * omega**2
     np.testing.assert_allclose(
@@ -236,7 +236,9 @@ def test_vehicle_file_diameter_and_density(tmp_path):
     )
     bad = tmp_path / "bad.toml"
     bad.write_text(raw.replace("diameter = 0.20", "diameter = -0.2"))
-    with pytest.raises(rotoropt.VehicleError, match=r"rotors\[0\]\.propeller\.diameter = -0\.2"):
+    with pytest.raises(
+        rotoropt.errors.VehicleError, match=r"rotors\[0\]\.propeller\.diameter = -0\.2"
+    ):
         rotoropt.load_vehicle(bad)
 
 

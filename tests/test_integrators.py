@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import rotoropt
-from rotoropt import EULER, HEUN, RK3, RK4, ButcherTableau, cvodes_step, explicit_rk_step
+from rotoropt.model import EULER, HEUN, RK3, RK4, ButcherTableau, cvodes_step, explicit_rk_step
 
 HORIZON = 0.5  # s
 SUBSTEPS = (8, 16, 32, 64)
@@ -17,7 +17,7 @@ SUBSTEPS = (8, 16, 32, 64)
 def tumbling(models):
     """The Hummingbird tumbling and accelerating: a nonlinear, non-polynomial test problem."""
     model = models("hummingbird")
-    omega = rotoropt.hover_rotor_speeds(model) * np.array([1.1, 0.95, 1.05, 0.9])
+    omega = rotoropt.analysis.hover_rotor_speeds(model) * np.array([1.1, 0.95, 1.05, 0.9])
     x0 = np.zeros(12)
     x0[3:6] = [2.0, -1.0, 0.5]
     x0[6:9] = [0.2, -0.1, 0.3]
@@ -62,7 +62,7 @@ def test_free_fall_at_any_attitude(models, name):
 def test_constant_thrust_climb(models):
     model = models("hexacopter")
     vehicle = model.vehicle
-    omega = rotoropt.hover_rotor_speeds(model) * math.sqrt(1.2)  # 1.2 x the weight
+    omega = rotoropt.analysis.hover_rotor_speeds(model) * math.sqrt(1.2)  # 1.2 x the weight
     thrust = sum(r.propeller.k_thrust * w**2 for r, w in zip(vehicle.rotors, omega, strict=True))
     acceleration = vehicle.gravity - thrust / vehicle.mass  # along +z (down): negative
     t = 2.0
@@ -90,7 +90,7 @@ def test_rk_step_is_differentiable(models):
     step = explicit_rk_step(model.dynamics, 0.01)
     x, u = ca.SX.sym("x", 12), ca.SX.sym("u", 4)
     jac = ca.Function("step_jacobian", [x, u], [ca.jacobian(step(x, u), x)])
-    a = np.asarray(jac(np.zeros(12), rotoropt.hover_rotor_speeds(model)))
+    a = np.asarray(jac(np.zeros(12), rotoropt.analysis.hover_rotor_speeds(model)))
     # Position integrates velocity: d x_next / d u = dt exactly (no other path at hover).
     assert a[0, 3] == pytest.approx(0.01, rel=1e-12)
     assert np.all(np.isfinite(a))

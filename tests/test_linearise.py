@@ -11,7 +11,8 @@ import pytest
 import scipy.linalg
 
 import rotoropt
-from rotoropt import NonEquilibriumWarning, linearize, trim
+from rotoropt import linearize, trim
+from rotoropt.errors import NonEquilibriumWarning
 
 
 @pytest.fixture(scope="module")
@@ -93,8 +94,8 @@ def test_hover_jacobian_by_hand(racer):
 def test_names_and_output_matrices(hummingbird):
     point = trim(hummingbird)
     system = linearize(hummingbird, point)
-    assert system.state_labels == list(rotoropt.STATE_NAMES)
-    assert system.output_labels == list(rotoropt.STATE_NAMES)
+    assert system.state_labels == list(rotoropt.model.STATE_NAMES)
+    assert system.output_labels == list(rotoropt.model.STATE_NAMES)
     assert system.input_labels == ["Omega_1", "Omega_2", "Omega_3", "Omega_4"]
     np.testing.assert_array_equal(system.C, np.eye(12))
     np.testing.assert_array_equal(system.D, np.zeros((12, 4)))

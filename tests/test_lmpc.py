@@ -9,10 +9,10 @@ import pytest
 import scipy.linalg
 
 import rotoropt
-from rotoropt._frames import rotation_inertial_from_body
-from rotoropt._lmpc import LinearMpc
-from rotoropt._mpc_common import MpcConfig
-from rotoropt._references import circle
+from rotoropt.mpc._config import MpcConfig
+from rotoropt.mpc._linear import LinearMpc
+from rotoropt.physics._frames import rotation_inertial_from_body
+from rotoropt.references._curves import circle
 
 # Steps per control period of the local test plant (RK4 at 2 ms inside a 20 ms period).
 _SUBSTEPS = 10
@@ -33,7 +33,7 @@ def plant_step(model, dt, *, mass_scale=1.0):
     (ideal actuators: the rotor speeds are the held command)."""
     p = np.array(model.parameters.values, dtype=float)
     p[model.parameters.index("mass")] *= mass_scale
-    step = rotoropt.explicit_rk_step(model.dynamics_param, dt, substeps=_SUBSTEPS)
+    step = rotoropt.model.explicit_rk_step(model.dynamics_param, dt, substeps=_SUBSTEPS)
     return lambda x, omega, wind: np.asarray(step(x, omega, wind, p), dtype=float).ravel()
 
 
@@ -271,7 +271,7 @@ def test_cli_fly_controller(controller, capsys):
 def _step_flight(model, controller, duration):
     """The comparison study's 2 m step north through fly, motor dynamics on (the MPC's
     command goes through the speed loop); returns the FlightResult."""
-    reference = rotoropt.step((2.0, 0.0, -1.0), start=(0.0, 0.0, -1.0))
+    reference = rotoropt.references.step((2.0, 0.0, -1.0), start=(0.0, 0.0, -1.0))
     return rotoropt.fly(model, reference, controller=controller, duration=duration)
 
 

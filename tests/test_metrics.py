@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from rotoropt import FlightMetrics, flight_metrics
+from rotoropt.sim import FlightMetrics, flight_metrics
 
 
 def _metrics(t, position, reference=None, **options):

@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from rotoropt import TrajectoryError, min_snap
-from rotoropt._min_snap import _qp_matrices, snap_cost
+from rotoropt.errors import TrajectoryError
+from rotoropt.references import min_snap
+from rotoropt.references._min_snap import _qp_matrices, snap_cost
 
 POINTS = np.array([(0, 0, -1), (2, 1, -2), (3, -1, -2.5), (1, -2, -1), (0, 0, -1.5)], float)
 TIMES = np.array([0.0, 1.5, 2.5, 4.5, 6.0])
@@ -124,7 +125,7 @@ def test_bad_input(points, times, match):
 
 
 def test_solver_failure_is_a_trajectory_error(monkeypatch):
-    import rotoropt._min_snap as module
+    import rotoropt.references._min_snap as module
 
     def unsolved(self, **options):
         class Info:

@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import rotoropt
-from rotoropt._mixer import prioritised_allocation
+from rotoropt.pid._mixer import prioritised_allocation
 
 IDLE = 0.05
 
@@ -57,7 +57,7 @@ def test_feasible_wrench_is_met_exactly(models, mixers, name):
     assert s_rp == 1.0 and s_yaw == 1.0
     assert np.all(squared >= lower) and np.all(squared <= upper)
     # Same wrench as the bounded least-squares allocation of the foundation.
-    reference = rotoropt.allocate(model, wanted, omega_min=np.sqrt(lower))
+    reference = rotoropt.analysis.allocate(model, wanted, omega_min=np.sqrt(lower))
     np.testing.assert_allclose(wrench, reference.wrench, rtol=1e-6, atol=1e-9 * weight)
 
 

@@ -36,7 +36,7 @@ def _oracle_rates_dot(model, speeds) -> np.ndarray:
 
 
 def _bumped(model, selected) -> np.ndarray:
-    speeds = rotoropt.hover_rotor_speeds(model)
+    speeds = rotoropt.analysis.hover_rotor_speeds(model)
     return np.where(selected, speeds * (1 + BUMP), speeds)
 
 
@@ -68,7 +68,7 @@ def test_sign_consequences(models, name):
 def test_hover_is_an_equilibrium(models, name):
     model = models(name)
     # Exact balance: the residual is rounding of m g (~1e-15 relative).
-    assert np.max(np.abs(_xdot(model, rotoropt.hover_rotor_speeds(model)))) < 1e-9
+    assert np.max(np.abs(_xdot(model, rotoropt.analysis.hover_rotor_speeds(model)))) < 1e-9
 
 
 @settings(max_examples=10, deadline=None)
@@ -78,13 +78,13 @@ def test_hover_at_any_yaw_and_position(models, name, psi, offset):
     x = np.zeros(12)
     x[0:3] = [offset, -offset, 2 * offset]
     x[8] = psi
-    assert np.max(np.abs(_xdot(model, rotoropt.hover_rotor_speeds(model), x))) < 1e-9
+    assert np.max(np.abs(_xdot(model, rotoropt.analysis.hover_rotor_speeds(model), x))) < 1e-9
 
 
 @pytest.mark.parametrize("name", PRESETS)
 def test_hover_with_motors_at_the_hold_voltage(models, name):
     model = models(name)
-    omega = rotoropt.hover_rotor_speeds(model)
+    omega = rotoropt.analysis.hover_rotor_speeds(model)
     _, _, thrust, torque = model.wrench(np.zeros(12), omega, np.zeros(3))
     volts = np.asarray(model.hold_voltage(omega, torque)).ravel()
     assert np.all((volts > 0) & (volts < model.v_max))
@@ -114,12 +114,12 @@ def test_dynamics_param_at_nominal_p_equals_dynamics(models):
     p0 = model.parameters.values
     for _ in range(5):
         x = rng.uniform(-1, 1, 12)
-        omega = rotoropt.hover_rotor_speeds(model) * rng.uniform(0.8, 1.2, 4)
+        omega = rotoropt.analysis.hover_rotor_speeds(model) * rng.uniform(0.8, 1.2, 4)
         wind = rng.uniform(-3, 3, 3)
         a = np.asarray(model.dynamics_param(x, omega, wind, p0))
         b = np.asarray(model.dynamics_wind(x, omega, wind))
         np.testing.assert_allclose(a, b, rtol=1e-14, atol=1e-14)  # the same expression
-    xm = np.concatenate([rng.uniform(-1, 1, 12), rotoropt.hover_rotor_speeds(model)])
+    xm = np.concatenate([rng.uniform(-1, 1, 12), rotoropt.analysis.hover_rotor_speeds(model)])
     v = np.full(4, 5.0)
     np.testing.assert_allclose(
         np.asarray(model.dynamics_motors_param(xm, v, np.zeros(3), p0)),
@@ -134,7 +134,7 @@ def test_derivative_of_w_dot_with_respect_to_mass(models, name):
     model = models(name)
     sym = model.symbol
     p = sym.sym("p", len(model.parameters.names))
-    omega = rotoropt.hover_rotor_speeds(model)
+    omega = rotoropt.analysis.hover_rotor_speeds(model)
     w_dot = model.dynamics_param(ca.DM.zeros(12), omega, ca.DM.zeros(3), p)[5]
     gradient = ca.Function("g", [p], [ca.jacobian(w_dot, p)])
     dw_dp = np.asarray(gradient(model.parameters.values)).ravel()

@@ -8,7 +8,8 @@ import pytest
 from conftest import without_diameter
 
 import rotoropt
-from rotoropt import controllability, linearize, modes, motor_time_constants, trim
+from rotoropt import linearize, modes, trim
+from rotoropt.analysis import controllability, motor_time_constants
 
 
 def _ss(a, b, names=None):

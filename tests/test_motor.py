@@ -55,7 +55,7 @@ def test_steady_state_speed_at_constant_voltage(models, name):
 def test_time_constant_matches_the_linearised_one(models, name):
     # The step makes the vehicle climb; without a diameter the load stays k_torque Omega^2.
     model = models(f"{name}:no-diameter")
-    omega = rotoropt.hover_rotor_speeds(model)
+    omega = rotoropt.analysis.hover_rotor_speeds(model)
     _, _, _, torque = model.wrench(np.zeros(12), omega, np.zeros(3))
     hold = np.asarray(model.hold_voltage(omega, torque)).ravel()
     step = 1.002 * hold  # a 0.2 % voltage step: small enough for the linear response

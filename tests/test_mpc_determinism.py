@@ -14,11 +14,11 @@ import pytest
 import scipy.sparse as sp
 
 import rotoropt
-from rotoropt._lmpc import LinearMpc
-from rotoropt._mpc_common import MpcConfig
-from rotoropt._nmpc import NonlinearMpc
-from rotoropt._osqp_call import solver_output_to_log
-from rotoropt._references import circle, step
+from rotoropt.mpc._config import MpcConfig
+from rotoropt.mpc._linear import LinearMpc
+from rotoropt.mpc._nonlinear import NonlinearMpc
+from rotoropt.mpc._osqp_call import solver_output_to_log
+from rotoropt.references._curves import circle, step
 
 # A short flight of each MPC on the Crazyflie circle, hashed bit for bit. It runs here
 # and in a child process whose BLAS has one thread; both print the same lines.
@@ -26,10 +26,10 @@ _FLIGHTS = """
 import hashlib, sys
 import numpy as np
 import rotoropt
-from rotoropt._lmpc import LinearMpc
-from rotoropt._nmpc import NonlinearMpc
+from rotoropt.mpc._linear import LinearMpc
+from rotoropt.mpc._nonlinear import NonlinearMpc
 model = rotoropt.Model(rotoropt.load_vehicle("crazyflie"))
-reference = rotoropt.circle(1.0, 5.0)
+reference = rotoropt.references.circle(1.0, 5.0)
 for kind in (LinearMpc, NonlinearMpc):
     mpc = kind(model, reference=reference)
     flight = rotoropt.fly(model, reference, controller=mpc, duration=1.0)

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 import rotoropt
-from rotoropt._lmpc import LinearMpc
-from rotoropt._mpc_health import health_plan
-from rotoropt._nmpc import NonlinearMpc
-from rotoropt._resolve import as_model
+from rotoropt.model._resolve import as_model
+from rotoropt.mpc._health import health_plan
+from rotoropt.mpc._linear import LinearMpc
+from rotoropt.mpc._nonlinear import NonlinearMpc
 
 
 @pytest.fixture(scope="module")
@@ -75,10 +75,10 @@ class _Recorder:
 def test_fly_passes_health_when_it_changes(models):
     model = models("hexacopter")
     recorder = _Recorder(model)
-    faults = (rotoropt.RotorFault(2, at=0.5, effectiveness=0.25),)
+    faults = (rotoropt.disturbances.RotorFault(2, at=0.5, effectiveness=0.25),)
     rotoropt.fly(
         model,
-        rotoropt.hold((0, 0, -1)),
+        rotoropt.references.hold((0, 0, -1)),
         controller=recorder,
         duration=1.0,
         disturbances=rotoropt.Disturbances(faults=faults),
@@ -96,14 +96,14 @@ def test_rotor_failure_held_within_2_mm(models, kind):
     shipped: RMSE <= 2 mm (issue #11's goal; 17 and 68 mm without the health signal),
     the vehicle's heading left free, rotor 4 stopped."""
     model = models("hexacopter")
-    reference = rotoropt.hold((0.0, 0.0, -1.0))
+    reference = rotoropt.references.hold((0.0, 0.0, -1.0))
     mpc = kind(model, reference=reference)
     flight = rotoropt.fly(
         model,
         reference,
         controller=mpc,
         duration=6.0,
-        disturbances=rotoropt.Disturbances(faults=(rotoropt.RotorFault(0, at=1.0),)),
+        disturbances=rotoropt.Disturbances(faults=(rotoropt.disturbances.RotorFault(0, at=1.0),)),
     )
     assert flight.metrics().rmse <= 2e-3
     assert flight.controller_info["failures"] == 0
@@ -115,5 +115,5 @@ def test_mpcs_take_a_preset_name(kind):
     """As every entry point (issue #14): a preset name gives the memoised Model."""
     mpc = kind("crazyflie", compiled=False)
     assert mpc.model is as_model("crazyflie")
-    with pytest.raises(rotoropt.VehicleError, match="vehicle_or_model = 42"):
+    with pytest.raises(rotoropt.errors.VehicleError, match="vehicle_or_model = 42"):
         kind(42)

@@ -5,10 +5,10 @@ import math
 import numpy as np
 import scipy.sparse as sp
 
-from rotoropt._lmpc import LinearMpc
-from rotoropt._mpc_common import MpcConfig
-from rotoropt._mpc_condense import sparsify
-from rotoropt._mpc_qp import _shift
+from rotoropt.mpc._condense import sparsify
+from rotoropt.mpc._config import MpcConfig
+from rotoropt.mpc._linear import LinearMpc
+from rotoropt.mpc._qp import _shift
 
 # Tight tolerance, no caps: the comparisons are between QP optima, not real-time iterates.
 _EXACT = {"tolerance": 1e-9, "max_iter": 200000}

@@ -7,10 +7,10 @@ import pytest
 from test_lmpc import IDEAL, TILT_TOLERANCE, _step_flight, fly_local
 
 import rotoropt
-from rotoropt._lmpc import LinearMpc
-from rotoropt._mpc_common import MpcConfig
-from rotoropt._nmpc import NonlinearMpc
-from rotoropt._references import circle
+from rotoropt.mpc._config import MpcConfig
+from rotoropt.mpc._linear import LinearMpc
+from rotoropt.mpc._nonlinear import NonlinearMpc
+from rotoropt.references._curves import circle
 
 # Tight QP tolerance and no caps: these tests compare optimisation results, not timing.
 _EXACT = {"tolerance": 1e-9, "max_iter": 100000}

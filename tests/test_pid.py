@@ -7,14 +7,14 @@ import numpy as np
 import pytest
 
 import rotoropt
-from rotoropt._gains import default_gains
-from rotoropt._pid import (
+from rotoropt.physics import wrap_angle
+from rotoropt.pid._gains import default_gains
+from rotoropt.pid._law import (
     controller_state_size,
     inner_update,
     outer_update,
     speed_loop_voltage,
     state_slices,
-    wrap_angle,
 )
 
 N = 4
@@ -69,7 +69,7 @@ def _np(values):
 
 def _hover_state(model):
     xc = np.zeros(controller_state_size(N))
-    xc[SL["omega_cmd"]] = rotoropt.hover_rotor_speeds(model)
+    xc[SL["omega_cmd"]] = rotoropt.analysis.hover_rotor_speeds(model)
     return xc
 
 
@@ -97,7 +97,7 @@ def test_hover_is_an_equilibrium_of_the_controller(setup):
     xc, omega, att, rates, thrust, moment, sat = _np(f_inner(y, gains.vector(), xc, np.ones(N)))
     # Thrust = weight exactly; the allocation reproduces the hover speeds to its regularisation.
     assert math.isclose(thrust[0], model.vehicle.weight, rel_tol=1e-14)
-    np.testing.assert_allclose(omega, rotoropt.hover_rotor_speeds(model), rtol=1e-8)
+    np.testing.assert_allclose(omega, rotoropt.analysis.hover_rotor_speeds(model), rtol=1e-8)
     assert np.all(att == 0) and np.all(rates == 0) and sat[0] == 0
 
 
@@ -206,7 +206,7 @@ def test_attitude_rate_feedforward_is_the_derivative_of_the_inversion():
     """The feed-forward is d/dt of the roll/pitch inversion along the jerk: compare with a
     central difference of the inversion itself (step 1e-6 s: truncation ~1e-12 against a
     curvature of order 1, rounding ~1e-10, so 1e-7 relative is safe)."""
-    from rotoropt._pid import _attitude_for_acceleration, _attitude_rate_feedforward
+    from rotoropt.pid._law import _attitude_for_acceleration, _attitude_rate_feedforward
 
     acc, psi, gravity = np.array([1.3, -0.7, -0.4]), 0.6, 9.81
     jerk = np.array([0.9, 1.4, -0.3])
@@ -235,7 +235,7 @@ def test_drag_feedforward_matches_the_steady_flight_trim(name, forward, heading,
     pitch moment and the trim's rotor speeds are the allocation's equal share, as the
     feed-forward assumes. Tolerance: the feed-forward's Newton steps leave < 1e-7 rad at
     8 m/s on the hummingbird (23 deg of pitch); the trim converges to 1e-12 m/s^2."""
-    from rotoropt._feedforward import drag_feedforward
+    from rotoropt.pid._feedforward import drag_feedforward
 
     model = rotoropt.Model(rotoropt.load_vehicle(name))
     trim = rotoropt.trim(model, forward=forward, heading=heading, yaw=yaw, climb=climb)
@@ -256,7 +256,7 @@ def test_drag_feedforward_rate_is_the_derivative_along_the_reference():
     along ``velocity_rate``; the step 1e-4 m/s gives an O(h^2) error of ~1e-9 m/s^3. The
     rate is taken at the iterate before the last Newton step, so it carries that iterate's
     error, ~1e-5 relative at this 3.6 m/s point: tolerance 1e-4 relative."""
-    from rotoropt._feedforward import drag_feedforward
+    from rotoropt.pid._feedforward import drag_feedforward
 
     model = rotoropt.Model(rotoropt.load_vehicle("hummingbird"))
     f, p = drag_feedforward(model), model.parameters.values
@@ -277,7 +277,7 @@ def test_drag_feedforward_rate_is_the_derivative_along_the_reference():
 
 def test_drag_feedforward_is_zero_without_aerodynamics():
     """A vehicle without [aero] has no drag: the thrust acceleration is the wanted one."""
-    from rotoropt._feedforward import drag_feedforward
+    from rotoropt.pid._feedforward import drag_feedforward
 
     model = rotoropt.Model(rotoropt.load_vehicle("racer-5in"))
     a = np.array([1.0, -2.0, 0.5])

@@ -12,9 +12,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import rotoropt
-from rotoropt._plausibility import RANGES, allocation_condition, vehicle_warnings
-from rotoropt._vehicle_file import vehicle_from_dict
 from rotoropt.cli import main
+from rotoropt.vehicle._file import vehicle_from_dict
+from rotoropt.vehicle._plausibility import RANGES, allocation_condition, vehicle_warnings
 
 DATA = Path(__file__).parent / "data"
 BASE = tomllib.loads((DATA / "asymmetric.toml").read_text())  # a plausible 1.2 kg quad
@@ -68,7 +68,7 @@ def test_load_vehicle_warns_and_show_prints_the_warnings(tmp_path, capsys):
     text = (DATA / "asymmetric.toml").read_text().replace("v_max = 16.8", "v_max = 1e6")
     path = tmp_path / "volts.toml"
     path.write_text(text)
-    with pytest.warns(rotoropt.ImplausibleVehicleWarning, match="supply voltage 1e"):
+    with pytest.warns(rotoropt.errors.ImplausibleVehicleWarning, match="supply voltage 1e"):
         rotoropt.load_vehicle(path)
     assert main(["show", str(path)]) == 0
     out = capsys.readouterr()
@@ -106,14 +106,14 @@ def test_scaling_the_mass_warns_exactly_outside_the_mass_range(scale):
 
 def test_impossible_gains_are_errors_and_implausible_ones_warn(tmp_path):
     base = rotoropt.default_gains("crazyflie")
-    with pytest.raises(rotoropt.GainsError, match="idle = 1.0: .* must be < 1"):
+    with pytest.raises(rotoropt.errors.GainsError, match="idle = 1.0: .* must be < 1"):
         base.with_values(idle=1.0)
-    with pytest.raises(rotoropt.GainsError, match="max_tilt = 95 deg: must be < 90 deg"):
+    with pytest.raises(rotoropt.errors.GainsError, match="max_tilt = 95 deg: must be < 90 deg"):
         base.with_values(max_tilt=0.5277777777777778 * 3.141592653589793)
     path = tmp_path / "gains.toml"
     path.write_text("[motor]\nidle = 0.7\n[limits]\ntilt_deg = 85\n")
-    with pytest.warns(rotoropt.ImplausibleGainsWarning) as record:
-        gains = rotoropt.load_gains(path, base=base)
+    with pytest.warns(rotoropt.errors.ImplausibleGainsWarning) as record:
+        gains = rotoropt.pid.load_gains(path, base=base)
     messages = [str(w.message) for w in record]
     assert any("idle = 0.7 - is outside the plausible range [0, 0.5]" in m for m in messages)
     assert any("max_tilt = 85 deg is outside" in m for m in messages)

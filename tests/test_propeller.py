@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 import rotoropt
-from rotoropt._figure_of_merit import figure_of_merit
-from rotoropt._propeller import prandtl_tip_loss, tip_loss_area
+from rotoropt.analysis._figure_of_merit import figure_of_merit
 from rotoropt.physics import bemt_rotor, quadratic_thrust, quadratic_torque
+from rotoropt.physics._propeller import prandtl_tip_loss, tip_loss_area
 
 # The rootfinder stops at a 1e-10 N residual on thrusts of ~1-20 N.
 ROOT = 1e-9
@@ -105,7 +105,7 @@ def test_thrust_gradient_matches_finite_differences(bemt, climb):
 def test_bemt_vehicle_hovers(bemt):
     fun, _, model = bemt
     assert model.symbol is ca.MX
-    omega = rotoropt.hover_rotor_speeds(model)
+    omega = rotoropt.analysis.hover_rotor_speeds(model)
     # The model's static coefficients are those of the solve at zero inflow.
     thrust, _, _ = _loads(fun, omega[0], 0.0)
     assert thrust == pytest.approx(model.vehicle.weight / 4, rel=ROOT)

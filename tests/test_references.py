@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import rotoropt
-from rotoropt import REFERENCE_FIELDS, circle, figure_eight, helix, hold, step, waypoints
+from rotoropt.references import REFERENCE_FIELDS, circle, figure_eight, helix, hold, step, waypoints
 
 # Central differences with h = 1e-5 s: truncation error h^2/6 |p'''| (below 1e-7 for these
 # paths, |p'''| < 1e3) plus rounding eps |p| / h ~ 1e-10; 1e-6 leaves a margin for both.
@@ -195,4 +195,4 @@ def test_bad_arguments_are_named(make, match):
 
 def test_public_names():
     assert rotoropt.references.circle is circle
-    assert rotoropt.ReferenceSamples is rotoropt.references.ReferenceSamples
+    assert rotoropt.references.ReferenceSamples is rotoropt.references.ReferenceSamples

@@ -16,9 +16,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import rotoropt
-from rotoropt import _codegen, _output, _resolve
-from rotoropt._checks import FULL_TURN, angle
-from rotoropt._cli_types import positive
+from rotoropt._util import codegen as _codegen
+from rotoropt._util import output as _output
+from rotoropt._util.checks import FULL_TURN, angle
+from rotoropt.cli._types import positive
+from rotoropt.model import _resolve as _resolve
 
 
 @pytest.fixture
@@ -143,7 +145,8 @@ def test_tune_prints_the_gains_if_the_file_cannot_be_written_at_the_end(
 ):
     # The folder disappears (a full disk, a removed mount) while the tuning runs: the
     # gains must reach the user anyway, and the exit status says the file is missing.
-    from rotoropt import _gains, _tuning
+    from rotoropt.pid import _gains as _gains
+    from rotoropt.tuning import _tune as _tuning
 
     gains = rotoropt.default_gains("crazyflie")
 
@@ -170,8 +173,8 @@ def test_tune_prints_the_gains_if_the_file_cannot_be_written_at_the_end(
 def test_a_flight_result_owns_its_arrays(no_compiler):
     model = _resolve.as_model("crazyflie")
     omega_max = model.omega_max.copy()
-    first = rotoropt.fly(model, rotoropt.hold((0, 0, -1)), duration=0.2)
-    second = rotoropt.fly(model, rotoropt.hold((0, 0, -1)), duration=0.2)
+    first = rotoropt.fly(model, rotoropt.references.hold((0, 0, -1)), duration=0.2)
+    second = rotoropt.fly(model, rotoropt.references.hold((0, 0, -1)), duration=0.2)
     state = second.state.copy()
     first.omega_max[:] *= 0.5
     first.v_max[:] = 0.0
@@ -188,18 +191,20 @@ def test_a_flight_result_owns_its_arrays(no_compiler):
 
 # -------------------------------------------------------- one way to name a vehicle
 def test_every_entry_point_takes_a_name_a_path_a_vehicle_or_a_model():
-    path = Path(rotoropt.__file__).parent / "presets" / "crazyflie.toml"
+    path = Path(rotoropt.__file__).parent / "vehicle" / "presets" / "crazyflie.toml"
     vehicle = rotoropt.load_vehicle("crazyflie")
     model = rotoropt.Model("crazyflie")
     assert rotoropt.Model(path).vehicle == rotoropt.Model(vehicle).vehicle.replace(source=str(path))
     reference = rotoropt.trim(model).rotor_speed
     for name in ("crazyflie", vehicle, model):
         np.testing.assert_allclose(rotoropt.trim(name).rotor_speed, reference, rtol=1e-12)
-        np.testing.assert_allclose(rotoropt.hover_rotor_speeds(name), reference, rtol=1e-9)
-        assert rotoropt.acai(name) == pytest.approx(rotoropt.acai(model), rel=1e-12)
+        np.testing.assert_allclose(rotoropt.analysis.hover_rotor_speeds(name), reference, rtol=1e-9)
+        assert rotoropt.analysis.acai(name) == pytest.approx(
+            rotoropt.analysis.acai(model), rel=1e-12
+        )
         assert rotoropt.default_gains(name) == rotoropt.default_gains(model)
     np.testing.assert_allclose(rotoropt.trim(path).rotor_speed, reference, rtol=1e-12)
-    with pytest.raises(rotoropt.VehicleError, match="vehicle = None"):
+    with pytest.raises(rotoropt.errors.VehicleError, match="vehicle = None"):
         rotoropt.trim(None)
 
 
@@ -243,13 +248,23 @@ def test_importing_rotoropt_loads_no_numerics():
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[]"
     assert set(rotoropt.__all__) <= set(dir(rotoropt))
-    assert rotoropt.fly.__module__ == "rotoropt._fly"
+    assert rotoropt.fly.__module__ == "rotoropt.sim._fly"
     with pytest.raises(AttributeError, match="no attribute 'nope'"):
         rotoropt.nope  # noqa: B018
 
 
-def test_displayed_angles_are_wrapped_to_half_a_turn():
-    from rotoropt._cli_vehicle import wrap_degrees
+def test_former_top_level_names_warn_and_name_their_new_home():
+    with pytest.warns(DeprecationWarning, match=r"use rotoropt\.references\.circle"):
+        old = rotoropt.circle
+    assert old is rotoropt.references.circle
+    with pytest.warns(DeprecationWarning, match=r"rotoropt\.analysis\.FailureAuthority"):
+        assert rotoropt.RotorFailure is rotoropt.analysis.FailureAuthority
+    # The top level is the core workflow, about twenty names besides the subpackages.
+    core = [n for n in rotoropt.__all__ if n not in rotoropt._SUBPACKAGES and n != "__version__"]
+    assert 15 <= len(core) <= 25
+    # Every error is a RotoroptError and keeps its ValueError / RuntimeError family.
+    assert issubclass(rotoropt.errors.VehicleError, rotoropt.RotoroptError)
+    assert issubclass(rotoropt.errors.VehicleError, ValueError)
+    assert issubclass(rotoropt.errors.SimulationError, RuntimeError)
+    assert issubclass(rotoropt.errors.SimulationError, rotoropt.RotoroptError)
 
-    shown = wrap_degrees(np.radians([-288.0, 180.0, 540.0, -180.0, 359.0, 0.0]))
-    np.testing.assert_allclose(shown, [72.0, -180.0, -180.0, -180.0, -1.0, 0.0], atol=1e-9)

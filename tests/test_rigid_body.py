@@ -26,7 +26,7 @@ def _rate_equations(model: rotoropt.Model) -> ca.Function:
 
 
 def _trajectory(model, w0) -> np.ndarray:
-    step = rotoropt.cvodes_step(_rate_equations(model), SAMPLE)
+    step = rotoropt.model.cvodes_step(_rate_equations(model), SAMPLE)
     run = step.mapaccum("run", int(round(DURATION / SAMPLE)))
     return np.hstack([np.reshape(w0, (3, 1)), np.asarray(run(w0))]).T
 

@@ -8,10 +8,11 @@ import control
 import numpy as np
 import pytest
 
-from rotoropt._gains import default_gains, gain_layout
-from rotoropt._linearise import linearize
-from rotoropt._model import Model
-from rotoropt._robustness import (
+from rotoropt.analysis._linearise import linearize
+from rotoropt.analysis._trim import trim
+from rotoropt.model._model import Model
+from rotoropt.pid._gains import default_gains, gain_layout
+from rotoropt.pid._margins import (
     Channel,
     Loop,
     _controller_tf,
@@ -19,10 +20,9 @@ from rotoropt._robustness import (
     loop_margins,
     sensitivity_function,
 )
-from rotoropt._robustness_input import input_margins
-from rotoropt._trim import trim
-from rotoropt._tuning_nlp import minimise
-from rotoropt._vehicle_file import load_vehicle
+from rotoropt.pid._margins_input import input_margins
+from rotoropt.tuning._nlp import minimise
+from rotoropt.vehicle._file import load_vehicle
 
 
 @pytest.fixture(scope="module")

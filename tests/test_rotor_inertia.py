@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import rotoropt
-from rotoropt._codegen import generate_code
-from rotoropt._frames import rotation_body_from_inertial
+from rotoropt._util.codegen import generate_code
+from rotoropt.physics._frames import rotation_body_from_inertial
 
 PRESETS = rotoropt.preset_names()
 
@@ -26,7 +26,7 @@ def test_gyroscopic_moment_matches_a_hand_calculation(name):
     """Rolling at p with net rotor momentum h_z along +b3: -omega x h = (0, p h_z, 0)."""
     on, off = _both(name)
     spin = np.array(on.spin)
-    hover = rotoropt.hover_rotor_speeds(on)
+    hover = rotoropt.analysis.hover_rotor_speeds(on)
     speeds = hover * (1 + 0.1 * spin)  # clockwise rotors faster: h_z > 0 (along +b3, down)
     h_z = float(np.sum(spin * _rotor_inertia(on) * speeds))
     assert h_z > 0
@@ -77,10 +77,15 @@ def _momentum_drift(model, dt: float, duration: float = 0.5) -> float:
     x, v = ca.SX.sym("x", 12 + n), ca.SX.sym("v", n)
     f = ca.Function("free", [x, v], [model.dynamics_motors_param(x, v, ca.DM.zeros(3), p)])
     steps = round(duration / dt)
-    run = rotoropt.explicit_rk_step(f, dt).mapaccum(steps)
+    run = rotoropt.model.explicit_rk_step(f, dt).mapaccum(steps)
     # Tumbling, with the motors spinning rotors up and down at unequal voltages.
     x0 = np.concatenate(
-        [np.zeros(6), [0.2, -0.1, 0.3], [1.0, -0.5, 2.0], rotoropt.hover_rotor_speeds(model)]
+        [
+            np.zeros(6),
+            [0.2, -0.1, 0.3],
+            [1.0, -0.5, 2.0],
+            rotoropt.analysis.hover_rotor_speeds(model),
+        ]
     )
     volts = model.v_max * np.linspace(0.2, 0.9, n)
     states = np.vstack([x0, np.asarray(run(x0, volts)).T])
@@ -118,7 +123,7 @@ def test_yaw_response_50ms_after_a_voltage_step(name):
     for model in _both(name):
         trim = rotoropt.trim(model)
         volts = trim.voltage * (1 - 0.02 * np.array(model.spin))
-        run = rotoropt.explicit_rk_step(model.dynamics_motors, 1e-4).mapaccum(500)
+        run = rotoropt.model.explicit_rk_step(model.dynamics_motors, 1e-4).mapaccum(500)
         final = np.asarray(run(np.concatenate([trim.state, trim.rotor_speed]), volts))[:, -1]
         ratios[model.rotor_inertia] = float(final[11])
     assert ratios[False] > 0  # slower clockwise rotors yaw the airframe clockwise
@@ -132,7 +137,7 @@ def test_dynamics_accel_is_the_body_rows_of_dynamics_motors():
     model = rotoropt.Model(rotoropt.load_vehicle("hexacopter"))
     rng = np.random.default_rng(3)
     n = model.n_rotors
-    x = np.concatenate([rng.uniform(-1, 1, 12), rotoropt.hover_rotor_speeds(model)])
+    x = np.concatenate([rng.uniform(-1, 1, 12), rotoropt.analysis.hover_rotor_speeds(model)])
     volts = model.v_max * rng.uniform(0.3, 0.8, n)
     full = np.asarray(model.dynamics_motors(x, volts), dtype=float).ravel()
     accel = np.asarray(model.dynamics_accel(x[:12], x[12:], full[12:]), dtype=float).ravel()
@@ -161,7 +166,7 @@ def test_mpc_hover_model_feels_the_spin_up_reaction(inertia):
     """The MPCs' lagged rotors accelerate at dOmega/dt = (Omega_h / 2)(s_c - s) / tau_cl; the
     reaction -spin J dOmega/dt / Izz puts the commands straight into the yaw-rate row:
     B[r, i] = -spin_i J_i Omega_h,i / (2 tau_cl,i Izz), and nothing without rotor inertia."""
-    from rotoropt._mpc_common import HoverModel
+    from rotoropt.mpc._config import HoverModel
 
     model = rotoropt.Model(rotoropt.load_vehicle("hummingbird"), rotor_inertia=inertia)
     hover = HoverModel(model, 0.02, lag=True)

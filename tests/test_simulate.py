@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import rotoropt
-from rotoropt import GimbalLockError, SimulationError
-from rotoropt._simulate import GIMBAL_MARGIN
+from rotoropt.errors import GimbalLockError, SimulationError
+from rotoropt.model._simulate import GIMBAL_MARGIN
 
 DATA = Path(__file__).parent / "data"
 
@@ -18,7 +18,7 @@ DT = 1e-3  # s
 @pytest.fixture(scope="module")
 def quad(models):
     model = models("racer-5in")
-    return model, rotoropt.hover_rotor_speeds(model)
+    return model, rotoropt.analysis.hover_rotor_speeds(model)
 
 
 def test_result_columns_and_time(quad):
@@ -123,5 +123,5 @@ def test_failed_blade_element_solve_is_a_clear_simulation_error():
     model = rotoropt.Model(rotoropt.load_vehicle(DATA / "bemt-quad.toml"))
     x0 = np.zeros(12)
     x0[5] = 20.0  # body w: descending at 20 m/s
-    with pytest.raises(rotoropt.SimulationError, match="vortex-ring"):
+    with pytest.raises(rotoropt.errors.SimulationError, match="vortex-ring"):
         rotoropt.simulate(model, x0, [600.0] * 4, duration=0.01)

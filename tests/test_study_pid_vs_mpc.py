@@ -6,8 +6,10 @@ import sys
 from pathlib import Path
 
 from rotoropt.cli import build_parser
-from rotoropt.comparison import main
-from rotoropt.comparison.scenarios import SCENARIO_NAMES, scenarios
+
+sys.path.insert(0, str(Path(__file__).parents[1] / "studies"))
+from comparison import main  # noqa: E402
+from comparison.scenarios import SCENARIO_NAMES, scenarios  # noqa: E402
 
 SCRIPT = Path(__file__).parents[1] / "studies" / "pid_vs_mpc.py"
 

@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 
 import rotoropt
-from rotoropt import FlightCondition, TrimError, Trimmer, trim
+from rotoropt import trim
+from rotoropt.analysis import FlightCondition, Trimmer
+from rotoropt.errors import TrimError
 
 DATA = Path(__file__).parent / "data"
 

@@ -4,12 +4,12 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from rotoropt._gains import default_gains, gain_layout
-from rotoropt._model import Model
-from rotoropt._tuning import decision_groups
-from rotoropt._tuning_nlp import minimise
-from rotoropt._tuning_objective import Scenario, build_objective
-from rotoropt._vehicle_file import load_vehicle
+from rotoropt.model._model import Model
+from rotoropt.pid._gains import default_gains, gain_layout
+from rotoropt.tuning._nlp import minimise
+from rotoropt.tuning._objective import Scenario, build_objective
+from rotoropt.tuning._tune import decision_groups
+from rotoropt.vehicle._file import load_vehicle
 
 
 def _integrator_cost(rho: float, dt: float, duration: float) -> ca.Function:
@@ -96,7 +96,7 @@ def test_objective_gradient_matches_central_differences():
 @pytest.fixture(scope="module")
 def small_problem():
     """Hummingbird, two 0.3 s scenarios on the SX virtual machine (no compiler needed)."""
-    from rotoropt._tuning import tuning_problem
+    from rotoropt.tuning._tune import tuning_problem
 
     model = Model(load_vehicle("hummingbird"))
     gains = default_gains(model, dt=2e-3)
@@ -129,7 +129,7 @@ def test_simulation_function_gradient_matches_symbolic_route(small_problem):
 
 
 def test_derivative_free_baseline_keeps_best_feasible(small_problem):
-    from rotoropt._tuning_baseline import tune_derivative_free
+    from rotoropt.tuning._baseline import tune_derivative_free
 
     _, gains, _, problem = small_problem
     result = tune_derivative_free(problem, gains, method="nelder-mead", max_evaluations=12)
@@ -149,7 +149,7 @@ def test_derivative_free_baseline_keeps_best_feasible(small_problem):
 
 def test_robust_and_multi_start_on_a_small_case():
     from rotoropt import tune_pid
-    from rotoropt._tuning_objective import dispersions
+    from rotoropt.tuning._objective import dispersions
 
     model = Model(load_vehicle("hummingbird"))
     plants = dispersions(model)
@@ -178,7 +178,7 @@ def test_ms_bound_is_on_the_channels_at_the_plant_input(small_problem):
     numbers the result reports: the constraint's peak per channel equals ``input_margins``'
     Ms. The 40-point constraint grid misses the dense grid's peak by at most a few percent
     and never overshoots it (a sampled maximum)."""
-    from rotoropt._robustness_input import input_margins
+    from rotoropt.pid._margins_input import input_margins
 
     model, gains, scenarios, problem = small_problem
     theta = problem.theta_of(gains) * 1.1

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 import rotoropt
-from rotoropt._closed_loop import ClosedLoop
-from rotoropt._pid import state_slices
-from rotoropt._tuning_objective import _initial_states, build_objective
-from rotoropt._tuning_scenarios import Scenario, default_scenarios, plant_factors
+from rotoropt.pid._law import state_slices
+from rotoropt.sim._closed_loop import ClosedLoop
+from rotoropt.tuning._objective import _initial_states, build_objective
+from rotoropt.tuning._scenarios import Scenario, default_scenarios, plant_factors
 
 
 def test_default_scenarios_keep_the_issue_ones_and_add_tracking_and_loads():
@@ -30,7 +30,9 @@ def test_default_scenarios_keep_the_issue_ones_and_add_tracking_and_loads():
 def test_plant_factors_apply_mismatch_and_drag_switch():
     model = rotoropt.Model(rotoropt.load_vehicle("crazyflie"))
     layout = model.parameters
-    heavy = plant_factors(model, Scenario("h", mismatch=rotoropt.Mismatch(mass_scale=1.2)))
+    heavy = plant_factors(
+        model, Scenario("h", mismatch=rotoropt.disturbances.Mismatch(mass_scale=1.2))
+    )
     assert heavy[layout.index("mass")] == pytest.approx(1.2)
     assert np.count_nonzero(heavy != 1.0) == 1  # only the mass changes
     calm = plant_factors(model, Scenario("c", aero=False))
@@ -49,7 +51,7 @@ def test_initial_state_starts_on_the_reference_with_its_feed_forward():
     model = rotoropt.Model(rotoropt.load_vehicle("hummingbird"))
     gains = rotoropt.default_gains(model, dt=2e-3)
     loop = ClosedLoop.for_gains(model, gains, dt=2e-3, log=True)
-    path = rotoropt.circle(1.0, 5.0, center=(-1.0, 0.0, 0.0), ramp=0.0)
+    path = rotoropt.references.circle(1.0, 5.0, center=(-1.0, 0.0, 0.0), ramp=0.0)
     x0, xc0 = _initial_states(loop, Scenario("c", reference=path), np.ones(model.n_rotors))
     np.testing.assert_allclose(x0[0:3], [0.0, 0.0, 0.0], atol=1e-12)  # circle start point
     acc = path.sample(np.zeros(1)).acceleration[0]
@@ -63,11 +65,11 @@ def test_moving_reference_cost_matches_a_flight(aero):
     vehicle = rotoropt.load_vehicle("crazyflie")
     model = rotoropt.Model(vehicle)
     gains = rotoropt.default_gains(model, dt=2e-3)
-    path = rotoropt.circle(1.0, 2.0, center=(-1.0, 0.0, 0.0), ramp=0.5)
+    path = rotoropt.references.circle(1.0, 2.0, center=(-1.0, 0.0, 0.0), ramp=0.5)
     scenario = Scenario("c", reference=path, aero=aero, track_after=0.3, scale=0.05)
     built = build_objective(model, gains, scenarios=(scenario,), duration=1.0)
     tracking = built.evaluate(gains.vector())[2][0]
-    flown_model = model if aero else rotoropt.Model(vehicle.replace(aero=rotoropt.Aero()))
+    flown_model = model if aero else rotoropt.Model(vehicle.replace(aero=rotoropt.vehicle.Aero()))
     flight = rotoropt.fly(flown_model, path, gains=gains, duration=1.0, dt=2e-3)
     t, e = flight.time[1:], flight.position_error[1:] / 0.05
     yaw = np.angle(np.exp(1j * (flight["psi"][1:] - flight["ref_yaw"][1:])))

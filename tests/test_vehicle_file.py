@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 import rotoropt
-from rotoropt import VehicleError, load_vehicle
+from rotoropt import load_vehicle
+from rotoropt.errors import VehicleError
 
 BASE = """
 name = "test-quad"

@@ -1,0 +1,14 @@
+"""Layer 5: model predictive control: :class:`LinearMpc` (condensed QP about hover) and
+:class:`NonlinearMpc` (real-time iteration on the full model), configured by
+:class:`MpcConfig` and :class:`MpcWeights`; per-step answers :class:`MpcStep` and flight
+counters :class:`MpcStatistics`. See docs/mpc.md.
+"""
+
+from ._config import MpcConfig as MpcConfig
+from ._config import MpcWeights as MpcWeights
+from ._linear import LinearMpc as LinearMpc
+from ._nonlinear import NonlinearMpc as NonlinearMpc
+from ._records import MpcStatistics as MpcStatistics
+from ._records import MpcStep as MpcStep
+
+__all__ = ["LinearMpc", "MpcConfig", "MpcStatistics", "MpcStep", "MpcWeights", "NonlinearMpc"]

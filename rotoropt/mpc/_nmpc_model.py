@@ -1,0 +1,119 @@
+"""The nonlinear MPC's prediction model: the lagged-rotor step, state error, soft rows."""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from rotoropt.model._integrators import RK4, explicit_rk_step
+from rotoropt.mpc._config import wrap_expr
+from rotoropt.physics._frames import rot_z, rotation_inertial_from_body
+
+__all__ = [
+    "FLOOR",
+    "LAG_SUBSTEPS",
+    "lag_step",
+    "reference_function",
+    "soft_quantities",
+    "state_error",
+]
+
+# Floor of 1 + s under the square root Omega = Omega_h sqrt(1 + s): 1 % of hover speed.
+FLOOR = 1e-4
+# RK4 substeps of the rigid body under the lagged rotors: at 50 Hz the lag decays by
+# e^-3 within a step (Crazyflie), and RK4's quadrature of that transient is 2 % off with
+# one substep, 0.2 % with two.
+LAG_SUBSTEPS = 2
+
+
+def lag_step(model, hover, dt: float, sym) -> ca.Function:
+    """``F(x[12 + n], s_c, d) -> x_next`` with the rotor states of the lag exact.
+
+    Under a held command the lag gives ``s(t) = s_c + (s_k - s_c) exp(-t / tau_cl)``;
+    RK4 integrates the 12 rigid-body states with that ``s(t)`` and its rotor
+    acceleration ``(Omega_h / 2) ds/dt`` (:attr:`Model.dynamics_accel`, the spin-up reaction
+    with rotor inertia; time is an extra state), so the fast rotor pole is not integrated
+    explicitly. ``hover`` is the
+    :class:`~rotoropt.mpc._config.HoverModel` with its lag; ``sym`` is ``ca.SX`` or
+    ``ca.MX``.
+    """
+    n = model.n_rotors
+    tau = ca.DM(hover.lag.time_constant)
+    x, elapsed = sym.sym("x", 12), sym.sym("t")
+    s_k, s_c, d = sym.sym("s_k", n), sym.sym("s_c", n), sym.sym("d", 6)
+    rotor = s_c + (s_k - s_c) * ca.exp(-elapsed / tau)
+    # The floor keeps the square root (and its derivative) finite for any QP iterate.
+    omega = hover.omega_hover * ca.sqrt(ca.fmax(1 + rotor, FLOOR))
+    # The rotors' acceleration reacts on the airframe (rotor inertia). The lag is the hover
+    # linearisation of the speed loop, so its acceleration is too: dOmega/dt = (Omega_h / 2)
+    # ds/dt, as in the LMPC. (d sqrt(1 + s)/dt would grow without bound as a rotor nears
+    # zero speed and hand the MPC a yaw actuator no motor has.)
+    omega_dot = ca.DM(hover.omega_hover / 2.0) * ca.jacobian(rotor, elapsed)
+    xdot = model.dynamics_accel(x, omega, omega_dot) + ca.DM(hover.inject[:12]) @ d
+    f = ca.Function("nmpc_f", [ca.vertcat(x, elapsed), s_k, s_c, d], [ca.vertcat(xdot, 1)])
+    body = explicit_rk_step(f, dt, RK4, substeps=LAG_SUBSTEPS)
+    full, command = sym.sym("x", 12 + n), sym.sym("s", n)
+    moved = body(ca.vertcat(full[:12], 0), full[12:], command, d)[:12]
+    settled = command + (full[12:] - command) * ca.exp(-dt / tau)
+    return ca.Function(
+        "nmpc_step", [full, command, d], [ca.vertcat(moved, settled)], ["x", "s", "d"], ["xf"]
+    )
+
+
+def state_error(x, ref):
+    """State error in the reference's heading frame (12,): position, inertial velocity,
+    attitude, rates. ``ref`` = (position, NED velocity, roll, pitch, yaw, rates), then
+    the rotor states with the actuator lag (their errors appended)."""
+    rot = rot_z(ref[8])
+    velocity = rotation_inertial_from_body(x[6], x[7], x[8]) @ x[3:6]
+    error = [rot @ (x[0:3] - ref[0:3]), rot @ (velocity - ref[3:6]), x[6:12] - ref[6:12]]
+    if ref.numel() > 12:
+        error.append(x[12:] - ref[12:])
+    return ca.vertcat(*error)
+
+
+def soft_quantities(x, faces):
+    """The soft-limited quantities (7,), as in :class:`LinearMpc`: the tilt faces
+    ``faces`` (4, 2) on roll and pitch (:meth:`MpcConfig.tilt_faces`) and the inertial
+    velocity in the heading frame."""
+    heading = rotation_inertial_from_body(x[6], x[7], 0) @ x[3:6]
+    return ca.vertcat(ca.DM(faces) @ x[6:8], heading)
+
+
+def reference_function(hover, horizon: int, n_rotors: int) -> ca.Function:
+    """The NMPC's references: ``(state, s_meas, rows, d, feedforward, offset, pinned) ->
+    (x0, x_ref, s_ref)`` for a :class:`~rotoropt.mpc._config.HoverModel` ``hover``, with
+    positions relative to the vehicle and the yaw unwrapped near the measured one (the
+    last three inputs: the rotor health, see :mod:`rotoropt.mpc._health`)."""
+    state, d = ca.SX.sym("state", 12), ca.SX.sym("d", 6)
+    s_meas = ca.SX.sym("s_meas", n_rotors)
+    flat = ca.SX.sym("rows", 11 * (horizon + 1))
+    rows = ca.reshape(flat, 11, horizon + 1).T
+    psi = state[8]
+    yaw = [psi + wrap_expr(rows[0, 9] - psi)]
+    for k in range(1, horizon + 1):
+        yaw.append(yaw[-1] + wrap_expr(rows[k, 9] - rows[k - 1, 9]))
+    velocity, accel = [], []
+    for k in range(horizon + 1):
+        rot = rot_z(yaw[k])
+        velocity.append((rot @ rows[k, 3:6].T).T)
+        accel.append((rot @ rows[k, 6:9].T).T)
+    health = (
+        ca.SX.sym("feedforward", 2 + n_rotors, 6),
+        ca.SX.sym("offset", 6),
+        ca.SX.sym("pinned", n_rotors),
+    )
+    attitude, rates, inputs = hover.feedforward_expr(
+        ca.vertcat(*velocity), ca.vertcat(*accel), d, health
+    )
+    position = rows[:, 0:3] - ca.repmat(state[0:3].T, horizon + 1, 1)
+    x_ref = ca.horzcat(position, rows[:, 3:6], attitude, ca.vertcat(*yaw), rates, rows[:, 10])
+    x0 = ca.vertcat(ca.DM.zeros(3, 1), state[3:12])
+    if hover.lag is not None:
+        x0, x_ref = ca.vertcat(x0, s_meas), ca.horzcat(x_ref, inputs)
+    outputs = [x0, ca.vec(x_ref.T), ca.vec(inputs[:-1, :].T)]
+    names = (
+        ["state", "s_meas", "rows", "d", "feedforward", "offset", "pinned"],
+        ["x0", "x_ref", "s_ref"],
+    )
+    inputs = [state, s_meas, flat, d, *health]
+    return ca.Function("nmpc_references", inputs, outputs, *names)

@@ -1,0 +1,347 @@
+"""The cascaded PID, written once with CasADi operations (SX or MX, differentiable).
+
+Outer update (position and velocity loops, ``outer_rate``)::
+
+    position error --sqrt-P--> velocity ref (+ v_ff, limited) --PID--> acceleration (+ a_ff)
+    --tilt / climb limits--> held acceleration set point a_des (NED)
+
+Inner update (attitude and rate loops and allocation, ``inner_rate``)::
+
+    a_des, yaw ref --> roll/pitch refs (exact inversion in the heading frame), thrust
+    T = m (g - a_z) / (cos phi cos theta) at the measured tilt; attitude P (yaw error
+    wrapped) --> Euler-rate refs (limited) --> body-rate refs through W^-1 --> rate PID
+    --> angular acceleration --> M = I alpha + omega x I omega --> prioritised allocation
+
+Speed loop (every physics step): ``v = v_hold(Omega_c) + K (Omega_c - Omega)`` clipped to
+``[0, v_max]``, with ``v_hold`` the motor's steady-state inverse.
+
+Derivatives act on the measurement through a first-order filter; integrators use
+clamping (conditional integration when the output is saturated in the direction the
+integrator pushes) and a hard limit. The controller state is one flat vector, laid
+out by :data:`CONTROLLER_STATE`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+
+from rotoropt.physics._frames import rotation_inertial_from_body, wrap_angle
+from rotoropt.pid._feedforward import attitude_for_acceleration as _attitude_for_acceleration
+from rotoropt.pid._gains import GAIN_NAMES
+from rotoropt.pid._mixer import prioritised_allocation
+
+__all__ = [
+    "CONTROLLER_STATE",
+    "INTERNAL_NAMES",
+    "InnerOutput",
+    "OuterOutput",
+    "controller_state_size",
+    "inner_update",
+    "outer_update",
+    "speed_loop_voltage",
+    "state_slices",
+]
+
+CONTROLLER_STATE = (
+    ("vel_int", 3),
+    ("vel_prev", 3),
+    ("vel_dfilt", 3),
+    ("acc_des", 3),
+    ("yaw_ref", 1),
+    ("yaw_rate_ff", 1),
+    ("acc_ff_prev", 3),
+    ("jerk_ff", 3),
+    ("rate_int", 3),
+    ("rate_prev", 3),
+    ("rate_dfilt", 3),
+    ("saturation", 3),
+    ("omega_cmd", None),
+)
+"""Segments of the controller state vector (``None``: one entry per rotor)."""
+
+INTERNAL_NAMES = (
+    ("velocity_ref", ("vx_ref", "vy_ref", "vz_ref")),
+    ("acceleration_ref", ("ax_ref", "ay_ref", "az_ref")),
+    ("attitude_ref", ("phi_ref", "theta_ref", "psi_ref")),
+    ("rate_ref", ("p_ref", "q_ref", "r_ref")),
+    ("thrust_ref", ("T_ref",)),
+    ("moment_ref", ("Mx_ref", "My_ref", "Mz_ref")),
+    ("allocation_scale", ("s_roll_pitch", "s_yaw")),
+)
+"""Controller internals logged at every physics step: group name and column names."""
+
+
+def controller_state_size(n_rotors: int) -> int:
+    return sum(n_rotors if size is None else size for _, size in CONTROLLER_STATE)
+
+
+def state_slices(n_rotors: int) -> dict[str, slice]:
+    """``segment -> slice`` into the controller state vector."""
+    out, k = {}, 0
+    for name, size in CONTROLLER_STATE:
+        size = n_rotors if size is None else size
+        out[name] = slice(k, k + size)
+        k += size
+    return out
+
+
+def _clip(x, lo, hi):
+    return ca.fmin(ca.fmax(x, lo), hi)
+
+
+def _sqrt_p(error, gain, accel):
+    """P on position that becomes ``sqrt(2 a |e|)`` far away, so braking fits ``accel``."""
+    k = ca.fmax(gain, 1e-6)
+    linear = accel / (k * k)
+    far = ca.sign(error) * ca.sqrt(2 * accel * ca.fmax(ca.fabs(error) - linear / 2, 0))
+    return ca.if_else(ca.fabs(error) <= linear, k * error, far)
+
+
+def _filtered_derivative(value, previous, filtered, tau, period):
+    alpha = period / (tau + period)
+    return filtered + alpha * ((value - previous) / period - filtered)
+
+
+def _clamp_integrator(integral, increment, pushes_out, limit):
+    """Integrate unless the output is saturated in the direction of the increment."""
+    grown = ca.if_else(pushes_out, integral, integral + increment)
+    return _clip(grown, -limit, limit)
+
+
+@dataclass(frozen=True)
+class OuterOutput:
+    state: object
+    """Controller state after the update."""
+    velocity_ref: object
+    acceleration_ref: object
+
+
+@dataclass(frozen=True)
+class InnerOutput:
+    state: object
+    omega_cmd: object
+    """(n,) rotor speed command, rad/s."""
+    attitude_ref: object
+    rate_ref: object
+    thrust_ref: object
+    moment_ref: object
+    scales: object
+    """(2,) share of roll/pitch and of yaw delivered by the allocation."""
+    saturated: object
+    """1 when the allocation could not deliver the wanted wrench, else 0."""
+
+
+def _gains(vector):
+    return {name: vector[k] for k, name in enumerate(GAIN_NAMES)}
+
+
+def _vec(g, prefix, suffixes):
+    return ca.vertcat(*[g[f"{prefix}_{s}"] for s in suffixes])
+
+
+def outer_update(
+    measured, reference, gains, gravity, state, n_rotors, period, drag=None
+) -> OuterOutput:
+    """Position and velocity loops: held thrust-acceleration set point, NED (m/s^2).
+
+    ``measured`` (12,) state, ``reference`` (11,) row (REFERENCE_FIELDS order),
+    ``gains`` flat vector, ``state`` controller state, ``period`` s. ``drag``, if given,
+    is ``drag(velocity_ref, acceleration, acceleration_ref, psi) -> (drag[3], drag_rate[3])``
+    (m/s^2, m/s^3, NED; :mod:`rotoropt.pid._feedforward`): the set point becomes the
+    acceleration that thrust and gravity alone must give, ``a - drag``.
+    """
+    g = _gains(gains)
+    sl = state_slices(n_rotors)
+    position, velocity_body, euler = measured[0:3], measured[3:6], measured[6:9]
+    velocity = rotation_inertial_from_body(euler[0], euler[1], euler[2]) @ velocity_body
+    error = reference[0:3] - position
+    kp = _vec(g, "pos_p", "xyz")
+    v_ref_xy = ca.vertcat(
+        _sqrt_p(error[0], kp[0], g["max_accel_xy"]), _sqrt_p(error[1], kp[1], g["max_accel_xy"])
+    )
+    v_ref_z = _sqrt_p(
+        error[2], kp[2], ca.if_else(error[2] < 0, g["max_accel_up"], g["max_accel_down"])
+    )
+    v_ref_xy = v_ref_xy + reference[3:5]
+    speed = ca.sqrt(ca.sumsqr(v_ref_xy) + 1e-12)
+    v_ref_xy = v_ref_xy * ca.fmin(1, g["max_speed_xy"] / speed)
+    v_ref_z = _clip(v_ref_z + reference[5], -g["max_climb"], g["max_descent"])
+    v_ref = ca.vertcat(v_ref_xy, v_ref_z)
+
+    v_error = v_ref - velocity
+    dfilt = _filtered_derivative(
+        velocity, state[sl["vel_prev"]], state[sl["vel_dfilt"]], g["vel_d_tau"], period
+    )
+    integral = state[sl["vel_int"]]
+    wanted = (
+        _vec(g, "vel_p", "xyz") * v_error + integral - _vec(g, "vel_d", "xyz") * dfilt
+    ) + reference[6:9]
+    if drag is None:
+        drag_acc, drag_rate = ca.DM.zeros(3, 1), ca.DM.zeros(3, 1)
+    else:
+        drag_acc, drag_rate = drag(reference[3:6], wanted, reference[6:9], euler[2])
+    unsat = wanted - drag_acc  # what thrust and gravity alone must give
+    limits = (gravity, g["max_tilt"], g["max_accel_up"], g["max_accel_down"])
+    acc, xy_scale = _limited_acceleration(unsat, *limits)
+
+    saturation = state[sl["saturation"]]  # roll/pitch, thrust excess sign, yaw
+    increment = _vec(g, "vel_i", "xyz") * v_error * period
+    xy_saturated = ca.logic_or(xy_scale < 1 - 1e-9, saturation[0] > 0.5)
+    out_xy = ca.vertcat(
+        *[ca.logic_and(xy_saturated, increment[k] * unsat[k] > 0) for k in range(2)]
+    )
+    top = ca.logic_or(unsat[2] < -g["max_accel_up"], saturation[1] < -0.5)  # out of upward thrust
+    bottom = ca.logic_or(unsat[2] > g["max_accel_down"], saturation[1] > 0.5)
+    out_z = ca.logic_or(ca.logic_and(top, increment[2] < 0), ca.logic_and(bottom, increment[2] > 0))
+    new_integral = ca.vertcat(
+        _clamp_integrator(integral[0:2], increment[0:2], out_xy, g["int_limit_xy"]),
+        _clamp_integrator(integral[2], increment[2], out_z, g["int_limit_z"]),
+    )
+    yaw_ref, yaw_rate = reference[9], reference[10]
+    # Jerk of the reference from successive acceleration feed-forwards (one outer period
+    # behind), less the drag's rate along the reference, carried through the tilt and
+    # vertical limits (at the tilt limit only the direction may turn; without this the
+    # attitude-rate feed-forward drove the tilt 6 deg past the limit on figure-eights). The
+    # inner loop turns it into an attitude-rate feed-forward.
+    jerk = (reference[6:9] - state[sl["acc_ff_prev"]]) / period - drag_rate
+    jerk = _limited_acceleration_rate(unsat, jerk, *limits)
+    new_state = ca.vertcat(
+        new_integral,
+        velocity,
+        dfilt,
+        acc,
+        yaw_ref,
+        yaw_rate,
+        reference[6:9],
+        jerk,
+        state[sl["rate_int"].start :],
+    )
+    return OuterOutput(new_state, v_ref, acc)
+
+
+def _limited_acceleration(unsat, gravity, max_tilt, max_up, max_down):
+    """The thrust acceleration (NED, m/s^2) within the vertical limits and the combined tilt
+    limit ``acos(cos phi cos theta) <= max_tilt``, i.e. ``|a_xy| <= (g - a_z) tan(max_tilt)``,
+    and the horizontal scale applied (1 when the tilt limit is not active)."""
+    a_z = _clip(unsat[2], -max_up, max_down)
+    horizontal = ca.sqrt(ca.sumsqr(unsat[0:2]) + 1e-12)
+    xy_scale = ca.fmin(1, (gravity - a_z) * ca.tan(max_tilt) / horizontal)
+    return ca.vertcat(unsat[0:2] * xy_scale, a_z), xy_scale
+
+
+def _limited_acceleration_rate(unsat, rate, gravity, max_tilt, max_up, max_down):
+    """Rate (m/s^3) of :func:`_limited_acceleration` when ``unsat`` changes at ``rate``."""
+    u, j = ca.SX.sym("u", 3), ca.SX.sym("j", 3)
+    limits = ca.SX.sym("limits", 4)
+    acc, _ = _limited_acceleration(u, *ca.vertsplit(limits))
+    derivative = ca.Function("limited_rate", [u, j, limits], [ca.jtimes(acc, u, j)])
+    return derivative(unsat, rate, ca.vertcat(gravity, max_tilt, max_up, max_down))
+
+
+def _attitude_rate_feedforward(acc, psi, gravity, jerk):
+    """d(phi, theta)/dt (rad/s) of :func:`_attitude_for_acceleration` along ``jerk`` (m/s^3),
+    at constant yaw."""
+    a, j = ca.SX.sym("a", 3), ca.SX.sym("j", 3)
+    psi_s, g_s = ca.SX.sym("psi"), ca.SX.sym("g")
+    attitude = ca.vertcat(*_attitude_for_acceleration(a, psi_s, g_s))
+    derivative = ca.Function("attitude_rate_ff", [a, psi_s, g_s, j], [ca.jtimes(attitude, a, j)])
+    return derivative(acc, psi, gravity, jerk)
+
+
+def inner_update(
+    measured, gains, state, allocation, health, mass, gravity, inertia, lower, upper, period
+) -> InnerOutput:
+    """Attitude and rate loops and the prioritised allocation.
+
+    ``allocation`` (4, n), ``health`` (n,), ``mass`` kg, ``inertia`` (3, 3), ``lower``,
+    ``upper`` (n,) bounds on Omega^2; returns the rotor-speed command and internals.
+    """
+    g = _gains(gains)
+    n = allocation.shape[1]
+    sl = state_slices(n)
+    phi, theta, psi = measured[6], measured[7], measured[8]
+    rates = measured[9:12]
+    acc = state[sl["acc_des"]]
+    phi_ref, theta_ref = _attitude_for_acceleration(acc, psi, gravity)
+    # Attitude-rate feed-forward: the exact directional derivative of the inversion above
+    # along the reference jerk, so that curved paths do not lag by the attitude loop.
+    rate_ff = _attitude_rate_feedforward(acc, psi, gravity, state[sl["jerk_ff"]])
+    tilt = ca.fmax(ca.cos(phi) * ca.cos(theta), 0.5)
+    thrust = mass * (gravity - acc[2]) / tilt
+    yaw_ref = state[sl["yaw_ref"]]
+    attitude_error = ca.vertcat(phi_ref - phi, theta_ref - theta, wrap_angle(yaw_ref - psi))
+    euler_rate = ca.vertcat(
+        g["att_p_roll"] * attitude_error[0] + rate_ff[0],
+        g["att_p_pitch"] * attitude_error[1] + rate_ff[1],
+        _sqrt_p(attitude_error[2], g["att_p_yaw"], g["max_yaw_accel"]),
+    )
+    euler_rate = ca.vertcat(
+        _clip(euler_rate[0], -g["max_rate_rp"], g["max_rate_rp"]),
+        _clip(euler_rate[1], -g["max_rate_rp"], g["max_rate_rp"]),
+        _clip(euler_rate[2] + state[sl["yaw_rate_ff"]], -g["max_yaw_rate"], g["max_yaw_rate"]),
+    )
+    sp, cp, st, ct = ca.sin(phi), ca.cos(phi), ca.sin(theta), ca.cos(theta)
+    w_inverse = ca.vertcat(
+        ca.horzcat(1, 0, -st), ca.horzcat(0, cp, sp * ct), ca.horzcat(0, -sp, cp * ct)
+    )
+    rate_ref = w_inverse @ euler_rate
+
+    rate_error = rate_ref - rates
+    dfilt = _filtered_derivative(
+        rates, state[sl["rate_prev"]], state[sl["rate_dfilt"]], g["rate_d_tau"], period
+    )
+    integral = state[sl["rate_int"]]
+    angular_acc = (
+        _vec(g, "rate_p", ("roll", "pitch", "yaw")) * rate_error
+        + integral
+        - _vec(g, "rate_d", ("roll", "pitch", "yaw")) * dfilt
+    )
+    moment = inertia @ angular_acc + ca.cross(rates, inertia @ rates)
+    mix = prioritised_allocation(allocation, ca.vertcat(thrust, moment), health, lower, upper)
+    omega_cmd = ca.sqrt(mix.squared)
+
+    increment = _vec(g, "rate_i", ("roll", "pitch", "yaw")) * rate_error * period
+    rp_saturated = mix.roll_pitch_scale < 1 - 1e-9
+    yaw_saturated = mix.yaw_scale < 1 - 1e-9
+    out = ca.vertcat(
+        ca.logic_and(rp_saturated, increment[0] * angular_acc[0] > 0),
+        ca.logic_and(rp_saturated, increment[1] * angular_acc[1] > 0),
+        ca.logic_and(yaw_saturated, increment[2] * angular_acc[2] > 0),
+    )
+    new_integral = ca.vertcat(
+        _clamp_integrator(integral[0:2], increment[0:2], out[0:2], g["int_limit_rp"]),
+        _clamp_integrator(integral[2], increment[2], out[2], g["int_limit_yaw"]),
+    )
+    excess = mix.thrust - thrust
+    tolerance = 1e-9 * (ca.fabs(thrust) + 1e-9)
+    thrust_flag = ca.if_else(excess > tolerance, 1, ca.if_else(excess < -tolerance, -1, 0))
+    saturation = ca.vertcat(
+        ca.if_else(rp_saturated, 1, 0), thrust_flag, ca.if_else(yaw_saturated, 1, 0)
+    )
+    new_state = ca.vertcat(
+        state[: sl["rate_int"].start], new_integral, rates, dfilt, saturation, omega_cmd
+    )
+    saturated = ca.if_else(
+        ca.logic_or(ca.logic_or(rp_saturated, yaw_saturated), thrust_flag != 0), 1, 0
+    )
+    return InnerOutput(
+        state=new_state,
+        omega_cmd=omega_cmd,
+        attitude_ref=ca.vertcat(phi_ref, theta_ref, yaw_ref),
+        rate_ref=rate_ref,
+        thrust_ref=thrust,
+        moment_ref=moment,
+        scales=ca.vertcat(mix.roll_pitch_scale, mix.yaw_scale),
+        saturated=saturated,
+    )
+
+
+def speed_loop_voltage(omega_cmd, omega, gain, hold_voltage, slope, v_max):
+    """Voltage (n,) V: steady-state inverse plus speed feedback, clipped to ``[0, v_max]``.
+
+    ``hold_voltage`` (n,) V holds ``omega_cmd`` steady; ``slope`` (n,) V s/rad is its
+    derivative with respect to the speed; the feedback gain is ``gain * slope``.
+    """
+    return _clip(hold_voltage + gain * slope * (omega_cmd - omega), 0, v_max)

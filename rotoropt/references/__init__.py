@@ -1,0 +1,25 @@
+"""Reference trajectories, in one namespace: ``rotoropt.references.circle(...)``.
+
+The reference shapes are available at the top level too (``rotoropt.references.circle``);
+``reference_demand``, ``feasible_time_scale`` and ``TimeScaled`` (what a reference asks
+of a vehicle) only here. See ``docs/references-and-disturbances.md``.
+"""
+
+from rotoropt.references._curves import REFERENCE_FIELDS as REFERENCE_FIELDS
+from rotoropt.references._curves import Curve as Curve
+from rotoropt.references._curves import Hold as Hold
+from rotoropt.references._curves import ReferenceSamples as ReferenceSamples
+from rotoropt.references._curves import Step as Step
+from rotoropt.references._curves import Waypoints as Waypoints
+from rotoropt.references._curves import circle as circle
+from rotoropt.references._curves import figure_eight as figure_eight
+from rotoropt.references._curves import helix as helix
+from rotoropt.references._curves import hold as hold
+from rotoropt.references._curves import step as step
+from rotoropt.references._curves import waypoints as waypoints
+from rotoropt.references._demand import ReferenceDemand as ReferenceDemand
+from rotoropt.references._demand import TimeScaled as TimeScaled
+from rotoropt.references._demand import feasible_time_scale as feasible_time_scale
+from rotoropt.references._demand import reference_demand as reference_demand
+from rotoropt.references._min_snap import MinSnap as MinSnap
+from rotoropt.references._min_snap import min_snap as min_snap

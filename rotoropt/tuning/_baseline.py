@@ -1,0 +1,174 @@
+"""Derivative-free baseline of :func:`rotoropt.tune_pid` on the same objective and simulator.
+
+:func:`tune_derivative_free` minimises the cost of a :func:`rotoropt.tuning._tune.tuning_problem`
+with scipy's Nelder-Mead or differential evolution, calling the same compiled
+simulation (:class:`rotoropt.tuning._function.SimulationFunction`, cost only, no gradient)
+and the same constraints (the headroom bound relaxed to the initial gains' excess, as in
+:func:`rotoropt.tune_pid`): a point that violates the headroom or ``Ms`` constraints is
+charged ``J + 10 (1 + sum of violations)``, so any feasible point beats any infeasible one,
+and the best *feasible* point seen is returned.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.optimize
+
+from rotoropt.pid._gains import PidGains
+
+__all__ = ["BaselineResult", "tune_derivative_free"]
+
+_PENALTY = 10.0
+_METHODS = ("nelder-mead", "differential-evolution")
+
+
+@dataclass(frozen=True)
+class BaselineResult:
+    """Result of :func:`tune_derivative_free`."""
+
+    method: str
+    gains: PidGains
+    """Best feasible gains seen (the initial ones if none improved)."""
+    cost: float
+    initial_cost: float
+    evaluations: int
+    """Simulations run (each flies every scenario once)."""
+    wall_time: float
+    """Seconds in the optimiser (the problem was built before)."""
+    history: tuple[tuple[int, float, float], ...]
+    """``(evaluation, best feasible cost so far, seconds)`` at every improvement."""
+    feasible: bool = True
+    """False when no evaluated point met the constraints (the initial gains are returned)."""
+
+    def to_dict(self) -> dict:
+        return {
+            "method": self.method,
+            "cost": self.cost,
+            "initial_cost": self.initial_cost,
+            "evaluations": self.evaluations,
+            "feasible": self.feasible,
+            "wall_time": self.wall_time,
+            "history": [list(h) for h in self.history],
+        }
+
+
+class _Stop(Exception):
+    pass
+
+
+def tune_derivative_free(
+    problem,
+    initial: PidGains,
+    *,
+    method: str = "nelder-mead",
+    max_evaluations: int = 400,
+    seed: int = 0,
+    progress: Callable[[int, float, float], None] | None = None,
+) -> BaselineResult:
+    """Minimise ``problem``'s cost without gradients, from the gains ``initial``.
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem of :func:`rotoropt.tuning._tune.tuning_problem`.
+    initial : PidGains
+        Start (Nelder-Mead's first vertex; one member of the initial population of
+        differential evolution); also fixes the loop rates of the result.
+    method : {"nelder-mead", "differential-evolution"}
+    max_evaluations : int
+        Budget of simulations; the search stops when it is spent.
+    seed : int
+        Seed of differential evolution's population (Latin hypercube in the bounds).
+    progress : callable, optional
+        ``progress(evaluations, best_cost, seconds)`` at every improvement.
+    """
+    if method not in _METHODS:
+        raise ValueError(f"method = {method!r}: choose one of {_METHODS}")
+    if max_evaluations < 2:
+        raise ValueError(f"max_evaluations = {max_evaluations!r}: need at least 2")
+    began = time.perf_counter()
+    lower, upper = problem.lower, problem.upper
+    theta0 = problem.theta_of(initial)
+    n_ms = problem.upper_g.size - 1
+    ms_bound = problem.upper_g[1:]
+    count = [0]
+    best = {"x": theta0, "f": np.inf}
+    history: list[tuple[int, float, float]] = []
+
+    def charged(theta: np.ndarray) -> float:
+        if count[0] >= max_evaluations:
+            raise _Stop
+        theta = np.clip(np.asarray(theta, float), lower, upper)
+        count[0] += 1
+        cost, headroom, _ = problem.simulation.values(theta)
+        violation = max(headroom - allowed, 0.0)
+        if n_ms:
+            ms = np.asarray(problem.constraint_ms(theta), float).ravel()
+            violation += float(np.sum(np.maximum(ms - ms_bound, 0.0)))
+        if violation <= 1e-9 and cost < best["f"]:
+            best.update(x=theta.copy(), f=cost)
+            history.append((count[0], cost, time.perf_counter() - began))
+            if progress is not None:
+                progress(count[0], cost, time.perf_counter() - began)
+        if not np.isfinite(cost):
+            return 1e3 * _PENALTY
+        return cost if violation <= 1e-9 else cost + _PENALTY * (1.0 + violation)
+
+    initial_cost, initial_headroom, _ = problem.simulation.values(theta0)
+    allowed = max(initial_headroom, 0.0)  # as tune_pid: never worse than the initial gains
+    try:
+        if method == "nelder-mead":
+            # Initial simplex: +25 % on each scaled gain (about 1), clipped to the bounds.
+            simplex = [theta0] + [
+                np.clip(
+                    theta0 + 0.25 * np.eye(theta0.size)[k] * np.maximum(theta0, 0.2), lower, upper
+                )
+                for k in range(theta0.size)
+            ]
+            scipy.optimize.minimize(
+                charged,
+                theta0,
+                method="Nelder-Mead",
+                bounds=list(zip(lower, upper, strict=True)),
+                options={
+                    "maxfev": max_evaluations,
+                    "initial_simplex": np.array(simplex),
+                    "xatol": 1e-4,
+                    "fatol": 1e-6,
+                },
+            )
+        else:
+            popsize = 5  # members per variable: 5 n simulations per generation
+            rng = np.random.default_rng(seed)
+            population = lower + rng.random((popsize * theta0.size, theta0.size)) * (upper - lower)
+            population[0] = theta0
+            scipy.optimize.differential_evolution(
+                charged,
+                list(zip(lower, upper, strict=True)),
+                init=population,
+                maxiter=max(1, max_evaluations // (popsize * theta0.size)),
+                seed=seed,
+                polish=False,
+                tol=0.0,
+            )
+    except _Stop:
+        pass
+    gains = initial
+    if np.isfinite(best["f"]):
+        gains = PidGains.from_vector(
+            problem.gains(best["x"]), outer_rate=initial.outer_rate, inner_rate=initial.inner_rate
+        )
+    return BaselineResult(
+        method=method,
+        gains=gains,
+        cost=float(best["f"]) if np.isfinite(best["f"]) else float(initial_cost),
+        initial_cost=float(initial_cost),
+        evaluations=count[0],
+        wall_time=time.perf_counter() - began,
+        history=tuple(history),
+        feasible=bool(np.isfinite(best["f"])),
+    )

@@ -1,0 +1,186 @@
+"""Scenarios of the tuning objective: what the tuned gains are asked to fly well.
+
+A :class:`Scenario` starts in hover at the start of its reference and runs the common
+scenario length on the nonlinear closed loop. It is a set-point step (``target``,
+``yaw``) or any reference of :mod:`rotoropt.references` (``reference``, e.g. a circle
+with its velocity and acceleration feed-forward), optionally with a gust, a constant
+wind and a plant that differs from the controller's model (``mismatch``, applied to the
+plant parameter vector only). The tracking error counts from ``track_after`` on.
+
+The default scenarios (:func:`default_scenarios`) are the issue's steps north, east and up,
+a yaw step and a gust in hover, plus two scenarios of what users fly: a 1 m circle at
+0.2 Hz and the same circle with a plant 20 % heavier than the controller's model. A
+set-point-only objective drives the integral gains to zero on these integrating plants
+(docs/tuning.md, "Off-objective checks"); the mass error is a steady load that only
+integral action removes.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from rotoropt.disturbances._models import Disturbances, Gust, Mismatch
+from rotoropt.model._model import Model
+from rotoropt.references._curves import circle, step
+
+__all__ = ["Scenario", "default_scenarios", "dispersions", "plant_factors"]
+
+_DRAG_NAMES = ("drag_x", "drag_y", "drag_z", "rotor_drag")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One scenario of the objective, with its weight.
+
+    Without ``reference`` it is a step from hover at the origin to ``target`` and ``yaw``.
+    """
+
+    name: str
+    target: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Position set point (NED, m) from hover at the origin (ignored with ``reference``)."""
+    yaw: float = 0.0
+    """Yaw set point (rad) from yaw 0 (ignored with ``reference``)."""
+    gust: Gust | None = None
+    weight: float = 1.0
+    reference: object | None = None
+    """Any reference with ``sample(time)`` (:mod:`rotoropt.references`); the vehicle starts
+    in hover at its start point and heading, with its acceleration as the previous
+    feed-forward (no jerk spike)."""
+    wind: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Constant wind (NED, m/s) added to the gust."""
+    mismatch: Mismatch | None = None
+    """The plant differs from the controller's nominal model by these factors."""
+    aero: bool = True
+    """False: the vehicle flies without body and rotor drag (their parameters set to 0), in
+    the plant and in the controller's model (as :func:`rotoropt.fly` flies
+    ``vehicle.replace(aero=Aero())``: its drag feed-forward then sees no drag)."""
+    track_after: float = 0.0
+    """s: the tracking error counts from this time on (ITAE weight ``t - track_after``)."""
+    scale: float | None = None
+    """Position error normalisation (m); by default the step length, or 1 m."""
+
+    def __post_init__(self) -> None:
+        if not (self.weight >= 0 and math.isfinite(self.weight)):
+            raise ValueError(f"Scenario {self.name!r}: weight = {self.weight!r} must be >= 0")
+        if not (self.track_after >= 0 and math.isfinite(self.track_after)):
+            raise ValueError(
+                f"Scenario {self.name!r}: track_after = {self.track_after!r} must be >= 0 s"
+            )
+        if self.scale is not None and not (self.scale > 0 and math.isfinite(self.scale)):
+            raise ValueError(f"Scenario {self.name!r}: scale = {self.scale!r} must be > 0 m")
+
+    @property
+    def error_scale(self) -> float:
+        """Position error normalisation (m): ``scale``, else the step length, else 1 m."""
+        if self.scale is not None:
+            return float(self.scale)
+        if self.reference is None and any(self.target):
+            return max(float(np.linalg.norm(self.target)), 1.0)
+        return 1.0
+
+    @property
+    def yaw_scale(self) -> float:
+        return max(abs(self.yaw), 1.0) if self.yaw and self.reference is None else 1.0
+
+    def path(self):
+        """The reference flown: ``reference`` or the step to ``target`` and ``yaw``."""
+        if self.reference is not None:
+            return self.reference
+        return step(self.target, yaw=self.yaw, start_yaw=0.0)
+
+    def wind_at(self, time: np.ndarray) -> np.ndarray:
+        """(N, 3) NED m/s at ``time`` (N,) s: constant wind plus gust."""
+        wind = np.tile(np.asarray(self.wind, float), (time.size, 1))
+        if self.gust is not None:
+            wind = wind + self.gust.wind(time)
+        return wind
+
+
+# The tracking scenarios: a 1 m circle at 0.2 Hz, started at the origin (centre 1 m south),
+# its rate ramped in over 1 s; the error counts after the ramp. Without drag (the
+# comparison study's acceptance case) the PID with its jerk feed-forward lags by about a
+# millimetre, so the error is normalised by 2 cm: a 1 mm lag costs about as much as a
+# step's transient (~0.1), and a velocity D term on the measurement, which fights the
+# acceleration feed-forward, does not pay. With drag and a 20 % heavier plant the error is
+# a steady load (tens of mm with the default integral gains), normalised by 0.25 m so that
+# it rewards integral action without swamping the steps.
+_CIRCLE = dict(radius=1.0, period=5.0, center=(-1.0, 0.0, 0.0), ramp=1.0)
+_TRACK_SCALE = 0.02
+_LOAD_SCALE = 0.25
+# Hover in a constant wind from t = 0: through the rotor drag a steady horizontal force,
+# which only the velocity integrators remove (the mass error loads the vertical one).
+_WIND = (2.0, 2.0, 0.0)
+
+
+def default_scenarios() -> tuple[Scenario, ...]:
+    """Steps of 1 m north, east and up, a 90 deg yaw step, a gust in hover; a 1 m circle at
+    0.2 Hz without drag; the same circle with drag and a plant 20 % heavier than the
+    controller's model."""
+    path = circle(
+        _CIRCLE["radius"], _CIRCLE["period"], center=_CIRCLE["center"], ramp=_CIRCLE["ramp"]
+    )
+    return (
+        Scenario("step north", target=(1.0, 0.0, 0.0)),
+        Scenario("step east", target=(0.0, 1.0, 0.0)),
+        Scenario("step up", target=(0.0, 0.0, -1.0)),
+        Scenario("yaw step", yaw=math.pi / 2),
+        Scenario("gust", gust=Gust((2.0, 3.0, 0.0), start=0.5, duration=1.0), weight=2.0),
+        Scenario(
+            "circle",
+            reference=path,
+            aero=False,
+            track_after=_CIRCLE["ramp"],
+            scale=_TRACK_SCALE,
+        ),
+        Scenario(
+            "circle, mass +20 %",
+            reference=path,
+            mismatch=Mismatch(mass_scale=1.2),
+            track_after=_CIRCLE["ramp"],
+            scale=_LOAD_SCALE,
+        ),
+        Scenario("steady wind", wind=_WIND, scale=_LOAD_SCALE),
+    )
+
+
+def plant_factors(model: Model, scenario: Scenario) -> np.ndarray:
+    """(n_p,) factors by which ``scenario`` scales the plant parameter vector (1: unchanged):
+    its mismatch, and zero drag without ``aero``."""
+    layout = model.parameters
+    nominal = np.asarray(layout.values, float)
+    factors = np.ones(nominal.size)
+    if scenario.mismatch is not None:
+        sample = Disturbances(mismatch=scenario.mismatch).sample(np.zeros(1), layout)
+        safe = np.where(nominal != 0, nominal, 1.0)
+        factors = np.where(nominal != 0, sample.parameters[0] / safe, 1.0)
+    return factors * controller_factors(model, scenario)
+
+
+def controller_factors(model: Model, scenario: Scenario) -> np.ndarray:
+    """(n_p,) factors on the controller's model parameters: zero drag without ``aero``
+    (a mismatch changes the plant only)."""
+    layout = model.parameters
+    factors = np.ones(len(layout.names))
+    if not scenario.aero:
+        for name in _DRAG_NAMES:
+            if name in layout.names:
+                factors[layout.index(name)] = 0.0
+    return factors
+
+
+def dispersions(model: Model) -> np.ndarray:
+    """Plant parameter vectors (n_p, 4): nominal; mass and inertia +20 %; -20 %; kT -10 %."""
+    layout = model.parameters
+    t = np.zeros(1)
+    cases = (
+        Mismatch(),
+        Mismatch(mass_scale=1.2, inertia_scale=1.2),
+        Mismatch(mass_scale=0.8, inertia_scale=0.8),
+        Mismatch(k_thrust_scale=0.9),
+    )
+    return np.column_stack(
+        [Disturbances(mismatch=m).sample(t, layout).parameters[0] for m in cases]
+    )
