@@ -267,4 +267,3 @@ def test_former_top_level_names_warn_and_name_their_new_home():
     assert issubclass(rotoropt.errors.VehicleError, ValueError)
     assert issubclass(rotoropt.errors.SimulationError, RuntimeError)
     assert issubclass(rotoropt.errors.SimulationError, rotoropt.RotoroptError)
-
