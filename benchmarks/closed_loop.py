@@ -50,7 +50,7 @@ def _rates(work: float, times: list[float]) -> dict:
 def _start(loop, model):
     """Plant and controller states hovering at the origin, as ``fly`` starts them."""
     import rotoropt
-    from rotoropt.sim._fly import initial_controller_state, initial_state
+    from rotoropt.sim._setup import initial_controller_state, initial_state
 
     row = np.zeros(11)
     x = initial_state(model, None, row, loop.motors)
@@ -88,9 +88,9 @@ def _batch(loop, function, periods: int, count: int, model, gains):
     carried from chunk to chunk."""
     from rotoropt._util.fast_call import BoundFunction
     from rotoropt.sim._batch import _CHUNK_COLUMNS, _batched
-    from rotoropt.sim._fly import _CHUNK_SECONDS
+    from rotoropt.sim._setup import CHUNK_SECONDS
 
-    chunk = max(1, min(int(round(_CHUNK_SECONDS / loop.period_time)), _CHUNK_COLUMNS // count))
+    chunk = max(1, min(int(round(CHUNK_SECONDS / loop.period_time)), _CHUNK_COLUMNS // count))
     x, xc = _start(loop, model)
     rng = np.random.default_rng(0)
     p = np.tile(model.parameters.values[:, None], (1, count))
@@ -154,8 +154,8 @@ def _measure(quick: bool) -> dict:
     count = 10 if quick else 1000
     results = {"seconds": seconds, "batch_seconds": batch_seconds, "count": count}
     for name in ("heun",) if quick else ("heun", "rk3", "rk4"):
-        loop = ClosedLoop(model, tableau=name, log=True)
-        lean = ClosedLoop(model, tableau=name, log=False)
+        loop = ClosedLoop(model, integrator=name, log=True)
+        lean = ClosedLoop(model, integrator=name, log=False)
         periods = int(round(seconds / loop.period_time))
         period = loop.period
         work = periods * loop.steps

@@ -11,7 +11,8 @@ import rotoropt
 from rotoropt._util import codegen as _codegen
 from rotoropt.pid._gains import default_gains
 from rotoropt.references import step
-from rotoropt.sim._fly import fly, initial_controller_state, initial_state, loop_for
+from rotoropt.sim._fly import fly
+from rotoropt.sim._setup import initial_controller_state, initial_state, loop_for
 
 pytestmark = pytest.mark.skipif(_codegen.compiler() is None, reason="no C compiler")
 

@@ -23,7 +23,7 @@ from rotoropt.errors import ExportError
 from rotoropt.export._c_code import EXPORT_KINDS, export_c
 from rotoropt.pid._gains import default_gains, load_gains, save_gains
 from rotoropt.sim._closed_loop import ClosedLoop
-from rotoropt.sim._fly import initial_controller_state, initial_state
+from rotoropt.sim._setup import initial_controller_state, initial_state
 
 VEHICLES = ("crazyflie", "hexacopter")
 CASES = [(v, k) for v in VEHICLES for k in EXPORT_KINDS]

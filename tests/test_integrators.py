@@ -110,3 +110,29 @@ def test_bad_tableaus_and_steps():
         cvodes_step(f, -1.0)
     with pytest.raises(ValueError, match="substeps = 0"):
         explicit_rk_step(f, 0.1, substeps=0)
+
+
+def test_integrator_is_one_name_everywhere(models):
+    """``integrator=`` takes a name or a tableau in simulate, ClosedLoop and fly alike;
+    ``tableau=`` is the deprecated former name and gives the same run."""
+    import warnings
+
+    from rotoropt.model import INTEGRATORS, simulate
+    from rotoropt.sim import ClosedLoop
+
+    model = models("crazyflie")
+    hover = rotoropt.analysis.hover_rotor_speeds(model)
+    runs = {}
+    for key, kwargs in {"name": {"integrator": "rk3"}, "tableau": {"integrator": RK3}}.items():
+        runs[key] = simulate(model, np.zeros(12), hover * 1.01, duration=0.05, **kwargs).states
+    with pytest.warns(DeprecationWarning, match="integrator="):
+        runs["old"] = simulate(model, np.zeros(12), hover * 1.01, duration=0.05, tableau=RK3).states
+    np.testing.assert_array_equal(runs["name"], runs["tableau"])
+    np.testing.assert_array_equal(runs["name"], runs["old"])
+    assert set(INTEGRATORS) == {"euler", "heun", "rk3", "rk4"}
+    assert ClosedLoop(model, integrator="rk4").tableau is RK4
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert ClosedLoop(model, integrator=HEUN).tableau is HEUN
+    with pytest.raises(ValueError, match="integrator = 'rk5': choose one of"):
+        simulate(model, np.zeros(12), hover, duration=0.05, integrator="rk5")

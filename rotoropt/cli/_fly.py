@@ -185,7 +185,8 @@ def _fly(args) -> int:
     if plot is not None and csv is not None and plot.resolve() == csv.resolve():
         raise ValueError(f"--plot and --csv name the same file {str(plot)!r}")
     from rotoropt.pid._gains import default_gains, load_gains
-    from rotoropt.sim._fly import check_flight_arguments, fly, resolve_model
+    from rotoropt.sim._fly import fly
+    from rotoropt.sim._setup import check_flight_arguments, resolve_model
 
     if args.real_time is not None and args.controller == "pid":
         raise ValueError("--real-time caps the MPC's solver: use it with --controller lmpc/nmpc")

@@ -27,10 +27,10 @@ from rotoropt.export._functions import (
     controller_functions,
     dynamics_functions,
 )
+from rotoropt.model._integrators import as_tableau
 from rotoropt.model._model import Model
 from rotoropt.pid._gains import PidGains, default_gains, load_gains
-from rotoropt.sim._closed_loop import integrator as resolve_tableau
-from rotoropt.sim._fly import resolve_model
+from rotoropt.sim._setup import resolve_model
 
 __all__ = ["EXPORT_KINDS", "ExportResult", "FunctionSignature", "Port", "export_c"]
 
@@ -144,13 +144,11 @@ def export_c(
             "cannot generate as C; export a vehicle with quadratic propellers"
         )
     if what == "dynamics":
-        items = dynamics_functions(model, motors, dt, resolve_tableau(integrator or "rk4"))
+        items = dynamics_functions(model, motors, dt, as_tableau(integrator or "rk4"))
     else:
         pid = _resolve_gains(model, gains, dt)
         if what == "closed-loop":
-            items = closed_loop_functions(
-                model, pid, motors, dt, resolve_tableau(integrator or "heun")
-            )
+            items = closed_loop_functions(model, pid, motors, dt, as_tableau(integrator or "heun"))
         else:
             items = controller_functions(model, pid, motors, dt)
     functions = tuple(item[0] for item in items)

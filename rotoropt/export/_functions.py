@@ -21,7 +21,7 @@ from rotoropt.pid._gains import GAIN_NAMES, PidGains, gain_layout
 from rotoropt.pid._law import CONTROLLER_STATE, INTERNAL_NAMES, speed_loop_voltage
 from rotoropt.references._curves import REFERENCE_FIELDS
 from rotoropt.sim._closed_loop import ClosedLoop
-from rotoropt.sim._fly import initial_controller_state, initial_state
+from rotoropt.sim._setup import initial_controller_state, initial_state
 
 __all__ = [
     "FunctionSignature",
@@ -206,7 +206,7 @@ def dynamics_functions(model: Model, motors: bool, dt: float, tableau):
 
 
 def closed_loop_functions(model: Model, gains: PidGains, motors: bool, dt: float, tableau):
-    loop = ClosedLoop.for_gains(model, gains, dt=dt, motors=motors, log=False, tableau=tableau)
+    loop = ClosedLoop.for_gains(model, gains, dt=dt, motors=motors, log=False, integrator=tableau)
     n = model.n_rotors
     ref = np.zeros(len(REFERENCE_FIELDS))
     ref[2] = -1.0

@@ -25,6 +25,7 @@ from rotoropt.physics._rigid_body import VELOCITY as VELOCITY
 
 from ._integrators import EULER as EULER
 from ._integrators import HEUN as HEUN
+from ._integrators import INTEGRATORS as INTEGRATORS
 from ._integrators import RK3 as RK3
 from ._integrators import RK4 as RK4
 from ._integrators import ButcherTableau as ButcherTableau
@@ -43,6 +44,7 @@ __all__ = [
     "ATTITUDE",
     "EULER",
     "HEUN",
+    "INTEGRATORS",
     "N_BODY_STATES",
     "PHI",
     "POSITION",

@@ -11,7 +11,17 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-__all__ = ["EULER", "HEUN", "RK3", "RK4", "ButcherTableau", "cvodes_step", "explicit_rk_step"]
+__all__ = [
+    "EULER",
+    "HEUN",
+    "INTEGRATORS",
+    "RK3",
+    "RK4",
+    "ButcherTableau",
+    "as_tableau",
+    "cvodes_step",
+    "explicit_rk_step",
+]
 
 
 @dataclass(frozen=True)
@@ -53,6 +63,19 @@ RK4 = ButcherTableau(
     (0.0, 0.5, 0.5, 1.0),
     4,
 )
+
+
+INTEGRATORS = {t.name: t for t in (EULER, HEUN, RK3, RK4)}
+"""The explicit Runge-Kutta methods by the names ``integrator=`` takes everywhere."""
+
+
+def as_tableau(integrator: ButcherTableau | str) -> ButcherTableau:
+    """The Butcher tableau of ``integrator``: one of :data:`INTEGRATORS` by name, or as given."""
+    if isinstance(integrator, ButcherTableau):
+        return integrator
+    if integrator not in INTEGRATORS:
+        raise ValueError(f"integrator = {integrator!r}: choose one of {sorted(INTEGRATORS)}")
+    return INTEGRATORS[integrator]
 
 
 def explicit_rk_step(

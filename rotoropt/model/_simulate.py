@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -11,7 +12,7 @@ import numpy as np
 
 from rotoropt._util.fast_call import evaluate
 from rotoropt.errors import GimbalLockError, SimulationError
-from rotoropt.model._integrators import RK4, ButcherTableau, explicit_rk_step
+from rotoropt.model._integrators import ButcherTableau, as_tableau, explicit_rk_step
 from rotoropt.model._model import Model
 from rotoropt.model._resolve import as_model
 from rotoropt.physics._frames import rotation_body_from_inertial
@@ -136,7 +137,8 @@ def simulate(
     dt: float = 1e-3,
     motors: bool = False,
     wind=(0.0, 0.0, 0.0),
-    tableau: ButcherTableau = RK4,
+    integrator: ButcherTableau | str = "rk4",
+    tableau: ButcherTableau | None = None,
 ) -> SimulationResult:
     """Simulate open-loop inputs with a fixed-step Runge-Kutta method.
 
@@ -155,7 +157,10 @@ def simulate(
         Use :attr:`Model.dynamics_motors` (voltages in, rotor speeds as states).
     wind : (3,) array, m/s
         Constant wind in NED.
-    tableau : ButcherTableau
+    integrator : str or ButcherTableau
+        ``"rk4"`` (the default), ``"rk3"``, ``"heun"``, ``"euler"`` or a
+        :class:`ButcherTableau`, as everywhere in rotoropt. ``tableau=`` is its deprecated
+        former name.
 
     Raises
     ------
@@ -164,6 +169,12 @@ def simulate(
         message gives the time and the state.
     """
     model = as_model(model)
+    if tableau is not None:
+        warnings.warn(
+            "simulate(tableau=...) is deprecated; use integrator=", DeprecationWarning, stacklevel=2
+        )
+        integrator = tableau
+    method = as_tableau(integrator)
     if not (duration > 0 and math.isfinite(duration)):
         raise ValueError(f"duration = {duration!r}: must be a positive time in seconds")
     if not (dt > 0 and math.isfinite(dt)):
@@ -188,7 +199,7 @@ def simulate(
     u = np.clip(u, 0.0, model.v_max) if motors else np.maximum(u, 0.0)
 
     f = model.dynamics_motors_wind if motors else model.dynamics_wind
-    step = explicit_rk_step(f, dt, tableau)
+    step = explicit_rk_step(f, dt, method)
     run = step.mapaccum("run", steps)
     wind_col = np.asarray(wind, dtype=float).reshape(3, 1)
     try:

@@ -75,8 +75,8 @@ def fly_batch(
         When a flight diverges; the message names the flight, the time and the state.
     """
     from rotoropt.model._simulate import first_bad_row
-    from rotoropt.sim._fly import (
-        _CHUNK_SECONDS,
+    from rotoropt.sim._setup import (
+        CHUNK_SECONDS,
         evaluation_guard,
         initial_controller_state,
         initial_state,
@@ -140,7 +140,7 @@ def fly_batch(
     rates = {(g.outer_rate, g.inner_rate) for g in gain_list}
     if len(rates) > 1:
         raise ValueError(f"fly_batch: all gains must share the loop rates, got {sorted(rates)}")
-    loop = loop_for(first, gain_list[0], dt, motors, log=False, tableau=integrator)
+    loop = loop_for(first, gain_list[0], dt, motors, log=False, integrator=integrator)
     periods = max(1, int(round(duration / loop.period_time)))
     k_steps, steps = loop.steps, periods * loop.steps
     time = np.arange(steps + 1) * dt
@@ -183,7 +183,7 @@ def fly_batch(
     blocks = {k: np.stack(v, axis=1) for k, v in inputs.items()}  # (rows, count, periods)
 
     period = runner(loop, "period", lambda: loop.period, compiled)
-    chunk = max(1, min(int(round(_CHUNK_SECONDS / loop.period_time)), _CHUNK_COLUMNS // count))
+    chunk = max(1, min(int(round(CHUNK_SECONDS / loop.period_time)), _CHUNK_COLUMNS // count))
     states = [np.array(x).T]
     totals_hist = [np.zeros((2, count))]
     x_now, xc_now, tot_now = np.array(x).T, np.array(xc).T, np.zeros((2, count))

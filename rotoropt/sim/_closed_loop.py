@@ -15,6 +15,7 @@ held for ``steps`` physics steps, for controllers written in Python.
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Callable, Hashable
 from dataclasses import dataclass
 from functools import cached_property
@@ -23,7 +24,7 @@ from typing import TypeVar
 import casadi as ca
 
 from rotoropt._util.memo import derived
-from rotoropt.model._integrators import EULER, HEUN, RK3, RK4, ButcherTableau, explicit_rk_step
+from rotoropt.model._integrators import ButcherTableau, as_tableau, explicit_rk_step
 from rotoropt.model._model import Model
 from rotoropt.physics._motor import steady_state_speed
 from rotoropt.pid._feedforward import drag_feedforward
@@ -38,7 +39,7 @@ from rotoropt.pid._law import (
     speed_loop_voltage,
 )
 
-__all__ = ["ClosedLoop", "LOG_COLUMNS", "TOTAL_NAMES", "integrator", "whole_multiple"]
+__all__ = ["ClosedLoop", "LOG_COLUMNS", "TOTAL_NAMES", "whole_multiple"]
 
 TOTAL_NAMES = ("energy", "saturated_time")
 """Accumulated along a run: electrical energy (J) and time with the allocation saturated (s)."""
@@ -49,18 +50,6 @@ LOG_COLUMNS = ("state", "voltage", "current", "power", "omega_cmd", "saturated",
 _OPTIONS = {"cse": True}
 
 T = TypeVar("T")
-
-
-_TABLEAUS = {t.name: t for t in (EULER, HEUN, RK3, RK4)}
-
-
-def integrator(tableau: ButcherTableau | str) -> ButcherTableau:
-    """A Butcher tableau by name (``"heun"``, ``"rk3"``, ``"rk4"``, ``"euler"``) or as given."""
-    if isinstance(tableau, ButcherTableau):
-        return tableau
-    if tableau not in _TABLEAUS:
-        raise ValueError(f"integrator = {tableau!r}: choose one of {sorted(_TABLEAUS)}")
-    return _TABLEAUS[tableau]
 
 
 def whole_multiple(period: float, dt: float, what: str) -> int:
@@ -96,9 +85,10 @@ class ClosedLoop:
         (rotor speeds follow the command at once).
     log : bool
         Whether :attr:`period` also returns the per-step log (``False`` for batches).
-    tableau : ButcherTableau
-        Integrator of the physics step (RK4 by default; see ``docs/closed-loop.md``
-        for the measured accuracy of cheaper ones).
+    integrator : str or ButcherTableau
+        Integrator of the physics step: ``"heun"`` (the default), ``"euler"``, ``"rk3"``,
+        ``"rk4"`` or a :class:`~rotoropt.model.ButcherTableau`; ``docs/closed-loop.md``
+        has the measured accuracy of each. ``tableau=`` is its deprecated former name.
     """
 
     def __init__(
@@ -110,7 +100,8 @@ class ClosedLoop:
         dt: float = 1e-3,
         motors: bool = True,
         log: bool = True,
-        tableau: ButcherTableau | str = "heun",
+        integrator: ButcherTableau | str = "heun",
+        tableau: ButcherTableau | str | None = None,
     ) -> None:
         if not (dt > 0 and math.isfinite(dt)):
             raise ValueError(f"dt = {dt!r}: the step must be a positive time in seconds")
@@ -118,7 +109,14 @@ class ClosedLoop:
         self.dt = float(dt)
         self.motors = bool(motors)
         self.log = bool(log)
-        self.tableau = integrator(tableau)
+        if tableau is not None:
+            warnings.warn(
+                "ClosedLoop(tableau=...) is deprecated; use integrator=",
+                DeprecationWarning,
+                stacklevel=2,
+            )
+            integrator = tableau
+        self.tableau = as_tableau(integrator)
         self.steps_per_inner = whole_multiple(1 / inner_rate, dt, "the inner period")
         self.inner_per_outer = whole_multiple(1 / outer_rate, 1 / inner_rate, "the outer period")
         self.steps = self.steps_per_inner * self.inner_per_outer

@@ -17,14 +17,24 @@ from rotoropt.sim._results import FlightResult
 
 @one_blas_thread()
 def fly_python(
-    model, reference, controller, gains, disturbances, duration, dt, motors, x0, compiled, tableau
+    model,
+    reference,
+    controller,
+    gains,
+    disturbances,
+    duration,
+    dt,
+    motors,
+    x0,
+    compiled,
+    integrator,
 ) -> FlightResult:
     """:func:`rotoropt.fly` for a Python :class:`~rotoropt.sim.Controller` (same arguments).
 
     The flight runs with one BLAS thread (:mod:`rotoropt._util.threads`), so that it does not
     depend on the machine's core count."""
     from rotoropt.model._simulate import first_bad_row
-    from rotoropt.sim._fly import (
+    from rotoropt.sim._setup import (
         build_result,
         controller_info,
         evaluation_guard,
@@ -44,7 +54,7 @@ def fly_python(
         raise TypeError("controller must be callable and have reset(model, x0) (see Controller)")
     steps = whole_multiple(1 / rate, dt, "the controller period 1/rate")
     gains = gains if gains is not None else model_default_gains(model, dt)
-    loop = loop_for(model, gains, dt, motors, log=True, tableau=tableau)
+    loop = loop_for(model, gains, dt, motors, log=True, integrator=integrator)
     periods = max(1, int(round(duration * rate)))
     time, ref, dist = sample_inputs(model, reference, disturbances, periods * steps, dt)
     x = x_start = initial_state(model, x0, start_row(reference, ref[0]), motors)

@@ -39,7 +39,7 @@ from rotoropt.model._model import Model
 from rotoropt.pid._gains import GAIN_NAMES, PidGains
 from rotoropt.pid._law import state_slices
 from rotoropt.sim._closed_loop import ClosedLoop
-from rotoropt.sim._fly import initial_controller_state, initial_state, start_row
+from rotoropt.sim._setup import initial_controller_state, initial_state, start_row
 from rotoropt.tuning._scenarios import (
     Scenario,
     controller_factors,

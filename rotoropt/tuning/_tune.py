@@ -25,7 +25,7 @@ from rotoropt.model._model import Model
 from rotoropt.pid._gains import PidGains, default_gains, save_gains
 from rotoropt.pid._margins import LoopMargins, loop_margins
 from rotoropt.pid._margins_input import InputMargins, input_margins
-from rotoropt.sim._fly import resolve_model
+from rotoropt.sim._setup import resolve_model
 from rotoropt.tuning._nlp import Progress, minimise
 from rotoropt.tuning._objective import Scenario
 from rotoropt.tuning._problem import decision_groups, tuning_problem

@@ -30,7 +30,7 @@ from rotoropt._util.codegen import compiled_or_vm
 from rotoropt._util.fast_call import BufferedFunction
 from rotoropt.pid._law import controller_state_size
 from rotoropt.sim._closed_loop import ClosedLoop
-from rotoropt.sim._fly import initial_controller_state, loop_for
+from rotoropt.sim._setup import initial_controller_state, loop_for
 
 __all__ = [
     "CONTROLLERS",
