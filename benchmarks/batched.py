@@ -11,7 +11,7 @@ from collections.abc import Callable, Collection
 import numpy as np
 
 import rotoropt
-from rotoropt._util.fast_call import BoundFunction
+from rotoropt.codegen import BoundFunction
 
 from . import peers
 from .speed import OPEN_LOOP_DT, VEHICLE, _row, _vehicle, measure

@@ -50,7 +50,7 @@ def _rates(work: float, times: list[float]) -> dict:
 def _start(loop, model):
     """Plant and controller states hovering at the origin, as ``fly`` starts them."""
     import rotoropt
-    from rotoropt.sim._setup import initial_controller_state, initial_state
+    from rotoropt.sim import initial_controller_state, initial_state
 
     row = np.zeros(11)
     x = initial_state(model, None, row, loop.motors)
@@ -59,7 +59,7 @@ def _start(loop, model):
 
 def _kernel(loop, function, periods: int, model, gains):
     """The whole flight as one mapaccum call (what fly() does per chunk)."""
-    from rotoropt._util.fast_call import evaluate
+    from rotoropt.codegen import evaluate
 
     run = function.mapaccum("bench", periods, 3)
     x, xc = _start(loop, model)
@@ -83,14 +83,13 @@ def _kernel(loop, function, periods: int, model, gains):
 
 def _batch(loop, function, periods: int, count: int, model, gains):
     """A 1 m step for ``count`` flights with dispersed masses, run as ``fly_batch`` runs
-    it: chunks of ``_batched`` (mapaccum over periods, mapped over flights, 2 threads),
+    it: chunks of ``batched_function`` (mapaccum over periods, mapped over flights, 2 threads),
     as long as ``fly_batch`` makes them, called through bound buffers, the states
     carried from chunk to chunk."""
-    from rotoropt._util.fast_call import BoundFunction
-    from rotoropt.sim._batch import _CHUNK_COLUMNS, _batched
-    from rotoropt.sim._setup import CHUNK_SECONDS
+    from rotoropt.codegen import BoundFunction
+    from rotoropt.sim import CHUNK_COLUMNS, CHUNK_SECONDS, batched_function
 
-    chunk = max(1, min(int(round(CHUNK_SECONDS / loop.period_time)), _CHUNK_COLUMNS // count))
+    chunk = max(1, min(int(round(CHUNK_SECONDS / loop.period_time)), CHUNK_COLUMNS // count))
     x, xc = _start(loop, model)
     rng = np.random.default_rng(0)
     p = np.tile(model.parameters.values[:, None], (1, count))
@@ -113,7 +112,7 @@ def _batch(loop, function, periods: int, count: int, model, gains):
             np.ones((model.n_rotors, count * n_per)),
             np.zeros((12 * loop.inner_per_outer, count * n_per)),
         )
-        bound = BoundFunction(_batched(loop, function, n_per, count, 2))
+        bound = BoundFunction(batched_function(loop, function, n_per, count, 2))
         calls.append((bound, inputs, np.arange(count) * n_per + n_per - 1))
     start = (np.tile(x[:, None], (1, count)), np.tile(xc[:, None], (1, count)))
 
@@ -141,9 +140,9 @@ def _fly_batch(model, count: int, seconds: float, compiled: bool):
 
 def _measure(quick: bool) -> dict:
     import rotoropt
-    from rotoropt._util.codegen import DEFAULT_FLAGS, compile_function
+    from rotoropt.codegen import DEFAULT_FLAGS, compile_function
     from rotoropt.references import step
-    from rotoropt.sim._closed_loop import ClosedLoop
+    from rotoropt.sim import ClosedLoop
 
     flags = QUICK_FLAGS if quick else DEFAULT_FLAGS
     model = rotoropt.Model(rotoropt.load_vehicle("hummingbird"))
@@ -271,7 +270,7 @@ def _markdown(results: dict, quick: bool) -> list[str]:
         "C from CasADi codegen, gcc "
         + " ".join(QUICK_FLAGS[:1] if quick else ("-O3", "-march=native", "-ffp-contract=off"))
         + ", loaded with `casadi.external`), called through buffers bound to numpy arrays "
-        "(`rotoropt._util.fast_call`; a plain CasADi call converts every number to and from `DM`). "
+        "(`rotoropt.codegen`; a plain CasADi call converts every number to and from `DM`). "
         "The batch runs as `fly_batch` runs it: each flight's time loop `mapaccum`'d, mapped "
         "over the flights with 2 threads, in `fly_batch`'s chunks, with a 10 % mass dispersion, "
         f"{results['batch_seconds']:g} s flights. Steps/s: median (interquartile range) over the "

@@ -19,7 +19,7 @@ import casadi as ca
 import numpy as np
 
 import rotoropt
-from rotoropt._util.codegen import DEFAULT_FLAGS, compile_function
+from rotoropt.codegen import DEFAULT_FLAGS, compile_function
 
 from . import peers
 from .report import summary

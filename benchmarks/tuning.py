@@ -10,8 +10,8 @@ off, 40 ipopt iterations at most, timed with ``time.perf_counter`` around the wh
 * warm cache: the same folder again, so the libraries are loaded without compiling.
 
 Also the time of one cost evaluation (all scenarios) and of one cost + gradient. The
-evaluation rows need the tuning problem itself: ``rotoropt.tuning._tune.tuning_problem`` and
-``rotoropt.tuning._scenarios.default_scenarios`` (private names).
+evaluation rows need the tuning problem itself: ``rotoropt.tuning.tuning_problem`` and
+``rotoropt.tuning.default_scenarios``.
 
     python benchmarks/tuning.py [--quick]
 """
@@ -30,8 +30,10 @@ if __package__ in (None, ""):  # run as a script: make ``benchmarks`` importable
 
 import rotoropt  # noqa: E402
 from benchmarks.report import Figure, summary  # noqa: E402
-from rotoropt.tuning._scenarios import default_scenarios  # noqa: E402
-from rotoropt.tuning._tune import tuning_problem  # noqa: E402
+from rotoropt.tuning import (
+    default_scenarios,  # noqa: E402
+    tuning_problem,  # noqa: E402
+)
 
 SECTION = "PID tuning"
 

@@ -37,7 +37,9 @@ __version__ = "0.1.0"
 # costs milliseconds instead of the seconds that CasADi, scipy.signal, python-control and
 # matplotlib take together.
 _SUBPACKAGES = (
+    "codegen",
     "errors",
+    "files",
     "physics",
     "vehicle",
     "model",

@@ -26,7 +26,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 import rotoropt
-from rotoropt._util.output import atomic_write_text, study_folder
+from rotoropt.files import atomic_write_text, study_folder
 
 SHORT_OUT = "trim-and-modes-short"
 

@@ -40,10 +40,9 @@ import numpy as np
 from matplotlib.figure import Figure
 
 import rotoropt
-from rotoropt._util.output import atomic_write_text, study_folder
-from rotoropt.pid._margins import loop_responses
-from rotoropt.tuning._baseline import tune_derivative_free
-from rotoropt.tuning._tune import tuning_problem
+from rotoropt.files import atomic_write_text, study_folder
+from rotoropt.pid import loop_responses
+from rotoropt.tuning import tune_derivative_free, tuning_problem
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT_OUT = "tune-pid-short"

@@ -3,7 +3,7 @@
 import json
 
 from rotoropt.cli import main
-from rotoropt.pid._gains import load_gains
+from rotoropt.pid._gains_file import load_gains
 
 
 def test_tune_writes_gains_and_json(tmp_path, capsys):

@@ -21,7 +21,8 @@ from rotoropt import cli
 from rotoropt.cli._export import _KINDS
 from rotoropt.errors import ExportError
 from rotoropt.export._c_code import EXPORT_KINDS, export_c
-from rotoropt.pid._gains import default_gains, load_gains, save_gains
+from rotoropt.pid._gains import default_gains
+from rotoropt.pid._gains_file import load_gains, save_gains
 from rotoropt.sim._closed_loop import ClosedLoop
 from rotoropt.sim._setup import initial_controller_state, initial_state
 

@@ -236,7 +236,7 @@ def test_batch_over_several_chunks_with_time_varying_inputs(models, monkeypatch)
     # in time and differ per flight, so a mixed-up column shows as a different path.
     import rotoropt.sim._batch as batch_module
 
-    monkeypatch.setattr(batch_module, "_CHUNK_COLUMNS", 3 * 7)
+    monkeypatch.setattr(batch_module, "CHUNK_COLUMNS", 3 * 7)
     model = models("hummingbird")
     disturbances = [
         Disturbances(

@@ -12,9 +12,8 @@ from rotoropt.pid._gains import (
     PidGains,
     default_gains,
     gain_layout,
-    load_gains,
-    save_gains,
 )
+from rotoropt.pid._gains_file import load_gains, save_gains
 
 VEHICLES = [*rotoropt.preset_names(), "fly_uneven_quad", "fly_hex_ppnnpn", "fly_octo"]
 

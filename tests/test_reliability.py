@@ -145,7 +145,7 @@ def test_tune_prints_the_gains_if_the_file_cannot_be_written_at_the_end(
 ):
     # The folder disappears (a full disk, a removed mount) while the tuning runs: the
     # gains must reach the user anyway, and the exit status says the file is missing.
-    from rotoropt.pid import _gains as _gains
+    from rotoropt.pid import _gains_file as _gains
     from rotoropt.tuning import _tune as _tuning
 
     gains = rotoropt.default_gains("crazyflie")

@@ -4,7 +4,7 @@ import importlib.util
 import json
 from pathlib import Path
 
-from rotoropt.pid._gains import load_gains
+from rotoropt.pid._gains_file import load_gains
 
 STUDY = Path(__file__).parents[1] / "studies" / "tune_pid.py"
 

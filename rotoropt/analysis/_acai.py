@@ -26,6 +26,7 @@ from rotoropt.analysis._trim import FlightCondition, Trimmer
 from rotoropt.errors import TrimError
 from rotoropt.model._model import Model
 from rotoropt.model._resolve import as_model
+from rotoropt.physics._rigid_body import N_BODY_STATES
 from rotoropt.vehicle._parts import Vehicle
 
 __all__ = ["FailureAuthority", "acai", "failure_analysis", "thrust_allocation"]
@@ -43,7 +44,7 @@ def thrust_allocation(model: Model) -> tuple[np.ndarray, np.ndarray]:
     """
     model = _model(model)
     allocation = model.allocation
-    _, _, thrust, _ = model.wrench(np.zeros(12), model.omega_max, np.zeros(3))
+    _, _, thrust, _ = model.wrench(np.zeros(N_BODY_STATES), model.omega_max, np.zeros(3))
     return allocation / allocation[0], np.asarray(thrust, dtype=float).ravel()
 
 

@@ -8,6 +8,7 @@ import numpy as np
 
 from rotoropt.analysis._allocation import hover_rotor_speeds
 from rotoropt.model._model import Model
+from rotoropt.physics._rigid_body import N_BODY_STATES
 
 __all__ = ["figure_of_merit"]
 
@@ -23,7 +24,7 @@ def figure_of_merit(model: Model) -> np.ndarray:
     no disc area, so its entry is NaN.
     """
     omega = hover_rotor_speeds(model)
-    _, _, thrust, torque = model.wrench(np.zeros(12), omega, np.zeros(3))
+    _, _, thrust, torque = model.wrench(np.zeros(N_BODY_STATES), omega, np.zeros(3))
     thrust, torque = (np.asarray(v, dtype=float).ravel() for v in (thrust, torque))
     merit = np.full(model.n_rotors, np.nan)
     for i, rotor in enumerate(model.vehicle.rotors):

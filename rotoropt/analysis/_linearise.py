@@ -21,6 +21,7 @@ from rotoropt.analysis._trim import Trim
 from rotoropt.errors import NonEquilibriumWarning
 from rotoropt.model._model import Model
 from rotoropt.model._resolve import as_model
+from rotoropt.physics._rigid_body import N_BODY_STATES
 from rotoropt.vehicle._parts import Vehicle
 
 __all__ = ["WRENCH_NAMES", "linearize"]
@@ -135,7 +136,7 @@ def _jacobians(model: Model, trim: Trim, inputs: str):
 
 def _check_equilibrium(model: Model, trim: Trim, rate: np.ndarray, names) -> None:
     prescribed = np.zeros(rate.shape[0])
-    prescribed[:12] = trim.state_rate
+    prescribed[:N_BODY_STATES] = trim.state_rate
     deviation = rate - prescribed
     size = float(np.linalg.norm(deviation))
     if not np.isfinite(size):

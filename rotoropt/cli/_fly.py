@@ -184,7 +184,8 @@ def _fly(args) -> int:
     csv = None if args.csv is None else output_file(args.csv, what="--csv")
     if plot is not None and csv is not None and plot.resolve() == csv.resolve():
         raise ValueError(f"--plot and --csv name the same file {str(plot)!r}")
-    from rotoropt.pid._gains import default_gains, load_gains
+    from rotoropt.pid._gains import default_gains
+    from rotoropt.pid._gains_file import load_gains
     from rotoropt.sim._fly import fly
     from rotoropt.sim._setup import check_flight_arguments, resolve_model
 

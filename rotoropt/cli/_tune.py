@@ -44,7 +44,7 @@ def _save(result, path) -> bool:
     try:
         result.save(path)
     except OSError as error:
-        from rotoropt.pid._gains import gains_toml
+        from rotoropt.pid._gains_file import gains_toml
 
         print(
             f"rotoropt tune: error: cannot write {path}: {error.strerror or error}; the tuned "

@@ -21,6 +21,7 @@ from rotoropt._util.checks import number, vector3
 from rotoropt._util.checks import times as _times
 from rotoropt.disturbances._dryden import Turbulence
 from rotoropt.model._parameters import ParameterLayout
+from rotoropt.physics._rigid_body import N_BODY_STATES
 
 __all__ = [
     "Gust",
@@ -220,7 +221,10 @@ class Disturbances:
             for name in (f"k_thrust[{i}]", f"k_torque[{i}]"):
                 parameters[:, layout.index(name)] *= health[:, i]
 
-        noise = np.zeros((n, 12))
+        noise = np.zeros((n, N_BODY_STATES))
         if self.noise is not None:
-            noise = np.random.default_rng(noise_stream).standard_normal((n, 12)) * self.noise.std
+            noise = (
+                np.random.default_rng(noise_stream).standard_normal((n, N_BODY_STATES))
+                * self.noise.std
+            )
         return DisturbanceSamples(wind, parameters, health, noise)

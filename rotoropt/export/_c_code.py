@@ -29,7 +29,8 @@ from rotoropt.export._functions import (
 )
 from rotoropt.model._integrators import as_tableau
 from rotoropt.model._model import Model
-from rotoropt.pid._gains import PidGains, default_gains, load_gains
+from rotoropt.pid._gains import PidGains, default_gains
+from rotoropt.pid._gains_file import load_gains
 from rotoropt.sim._setup import resolve_model
 
 __all__ = ["EXPORT_KINDS", "ExportResult", "FunctionSignature", "Port", "export_c"]

@@ -16,7 +16,7 @@ import numpy as np
 from rotoropt.analysis._allocation import hover_rotor_speeds
 from rotoropt.model._integrators import explicit_rk_step
 from rotoropt.model._model import Model
-from rotoropt.physics._rigid_body import STATE_NAMES, STATE_UNITS
+from rotoropt.physics._rigid_body import N_BODY_STATES, STATE_NAMES, STATE_UNITS
 from rotoropt.pid._gains import GAIN_NAMES, PidGains, gain_layout
 from rotoropt.pid._law import CONTROLLER_STATE, INTERNAL_NAMES, speed_loop_voltage
 from rotoropt.references._curves import REFERENCE_FIELDS
@@ -106,7 +106,7 @@ def _state_port(model: Model, motors: bool, name: str = "x", meaning: str = "sta
 
 def _measured_port() -> Port:
     entries = tuple(f"{n} ({u})" for n, u in zip(STATE_NAMES, STATE_UNITS, strict=True))
-    return Port("y", 12, "measured rigid-body state (estimate)", entries)
+    return Port("y", N_BODY_STATES, "measured rigid-body state (estimate)", entries)
 
 
 def _reference_port() -> Port:
@@ -159,7 +159,7 @@ def _renamed(function: ca.Function, name: str, out_names=None) -> ca.Function:
 def dynamics_functions(model: Model, motors: bool, dt: float, tableau):
     n = model.n_rotors
     hover = _hover(model)
-    x_hover = np.zeros(12)
+    x_hover = np.zeros(N_BODY_STATES)
     x_hover[2] = -1.0
     items = []
     variants = [(False, model.dynamics)] + ([(True, model.dynamics_motors)] if motors else [])
@@ -223,7 +223,7 @@ def closed_loop_functions(model: Model, gains: PidGains, motors: bool, dt: float
         p0,
         np.zeros(3 * loop.steps),
         np.ones(n),
-        np.zeros(12 * loop.inner_per_outer),
+        np.zeros(N_BODY_STATES * loop.inner_per_outer),
     )
     inputs = (
         _state_port(model, motors, meaning="plant state"),
@@ -242,7 +242,7 @@ def closed_loop_functions(model: Model, gains: PidGains, motors: bool, dt: float
         _rotor_port("health", n, "rotor effectiveness (1 healthy, 0 failed)"),
         Port(
             "noise",
-            12 * loop.inner_per_outer,
+            N_BODY_STATES * loop.inner_per_outer,
             f"sensor noise added to x[0:12] at each of the {loop.inner_per_outer} inner "
             "updates, update j at [12j, 12j+12) (units of x)",
         ),
@@ -267,7 +267,7 @@ def controller_functions(model: Model, gains: PidGains, motors: bool, dt: float)
     n, nc = model.n_rotors, loop.sizes.nc
     pc = ca.DM(model.parameters.values)
     ctrl = model.parameters.unpack(pc)
-    y = ca.SX.sym("y", 12)
+    y = ca.SX.sym("y", N_BODY_STATES)
     xc = ca.SX.sym("xc", nc)
     ref = ca.SX.sym("ref", len(REFERENCE_FIELDS))
     g = ca.SX.sym("gains", len(GAIN_NAMES))
@@ -306,7 +306,7 @@ def controller_functions(model: Model, gains: PidGains, motors: bool, dt: float)
     )
     ref_row = np.zeros(len(REFERENCE_FIELDS))
     ref_row[2] = -1.0
-    y0 = np.zeros(12)
+    y0 = np.zeros(N_BODY_STATES)
     xc0 = initial_controller_state(loop, y0, ref_row, _hover(model))
     y_port, xc_port = _measured_port(), _controller_state_port(n)
     items = [
@@ -388,4 +388,6 @@ def _hover(model: Model) -> np.ndarray:
 
 
 def _hover_torque(model: Model, speeds: np.ndarray) -> np.ndarray:
-    return np.asarray(model.wrench(np.zeros(12), speeds, np.zeros(3))[3], dtype=float).ravel()
+    return np.asarray(
+        model.wrench(np.zeros(N_BODY_STATES), speeds, np.zeros(3))[3], dtype=float
+    ).ravel()

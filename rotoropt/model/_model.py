@@ -15,18 +15,16 @@ import casadi as ca
 import numpy as np
 
 from rotoropt._util.memo import derived
+from rotoropt.model._loads import body_derivative, rotor_terms
 from rotoropt.model._parameters import ModelParameters, ParameterLayout, parameter_layout
-from rotoropt.physics._aero import body_drag, rotor_drag
-from rotoropt.physics._frames import rotation_body_from_inertial
-from rotoropt.physics._inflow import momentum_torque
 from rotoropt.physics._motor import (
     motor_current,
     motor_speed_derivative,
     steady_state_speed,
     voltage_for_speed,
 )
-from rotoropt.physics._propeller import bemt_rotor, quadratic_thrust, quadratic_torque
-from rotoropt.physics._rigid_body import STATE_NAMES, STATE_UNITS, rigid_body_derivative
+from rotoropt.physics._propeller import bemt_rotor
+from rotoropt.physics._rigid_body import N_BODY_STATES, ROTOR_SPEEDS, STATE_NAMES, STATE_UNITS
 from rotoropt.physics._rotor_geometry import allocation_matrix, rotor_position
 from rotoropt.vehicle._parts import Vehicle
 
@@ -39,7 +37,6 @@ T = TypeVar("T")
 _BEMT_REFERENCE_SPEED = 1000.0
 
 
-_MOMENTUM_FIELDS = ("k_torque", "k_thrust", "diameter", "air_density")
 _MOTOR_STEADY_FIELDS = ("v_max", "k_e", "k_tau", "resistance", "k_df", "k_torque")
 
 
@@ -86,6 +83,9 @@ class Model:
         Motor currents (A) and total electrical power ``sum v_i i_i`` (W).
     ``hold_voltage(omega[n], torque[n]) -> v[n]``
         Voltages that hold the rotor speeds steady against the given loads.
+    ``omega_max_param(p) -> omega_max[n]``
+        The steady rotor speeds at ``v_max`` (rad/s): the one definition of the rotor speed
+        limit (:attr:`omega_max` at the nominal parameters).
     ``inflow(x[12], omega[n], wind[3]) -> (induced[n], hover_induced[n], axial[n])``
         Per rotor ``v_i``, ``v_h``, ``v_perp`` (m/s, :mod:`rotoropt.physics._inflow`); 0 without it.
     """
@@ -158,7 +158,7 @@ class Model:
     @cached_property
     def omega_max(self) -> np.ndarray:
         """Largest steady rotor speeds (n,), rad/s: the motors at ``v_max`` against ``k_torque``."""
-        return np.asarray(self._omega_max_fun(self.parameters.values), dtype=float).ravel()
+        return np.asarray(self.omega_max_param(self.parameters.values), dtype=float).ravel()
 
     @cached_property
     def v_max(self) -> np.ndarray:
@@ -215,65 +215,12 @@ class Model:
         Returns ``(force[3], moment[3], thrust[n], torque[n])``, body axes, gravity excluded.
         Works on any CasADi symbol type; used to build every Function of this model.
         """
-        return self._rotor_terms(state, speed, wind, params)[:4]
-
-    def _rotor_terms(self, state, speed, wind, params: ModelParameters):
-        """:meth:`rotor_loads` and the inflow ``(induced[n], hover[n], axial[n])`` (m/s)."""
-        n = self.n_rotors
-        velocity, euler, rates = state[3:6], state[6:9], state[9:12]
-        air_velocity = velocity - rotation_body_from_inertial(euler[0], euler[1], euler[2]) @ wind
-        force = body_drag(air_velocity, params.drag)
-        moment = ca.DM.zeros(3, 1)
-        thrusts, torques, inflow = [], [], []
-        for i in range(n):
-            position = rotor_position(params.arm[i], params.angle[i], params.height[i])
-            local_air = air_velocity + ca.cross(rates, position)
-            if i in self._bemt:
-                thrust, torque, _ = self._bemt[i](speed[i], -local_air[2])
-            else:
-                thrust = quadratic_thrust(params.k_thrust[i], speed[i])
-                torque = quadratic_torque(params.k_torque[i], speed[i])
-            flow = [0, 0, 0]
-            if i in self.momentum_rotors:
-                fields = (getattr(params, f)[i] for f in _MOMENTUM_FIELDS)
-                torque, *flow = momentum_torque(*fields, speed[i], local_air)
-            inflow.append(ca.vertcat(*flow))
-            rotor_force = ca.vertcat(0, 0, -thrust) + rotor_drag(
-                local_air, speed[i], params.rotor_drag
-            )
-            force = force + rotor_force
-            moment = (
-                moment + ca.cross(position, rotor_force) + ca.vertcat(0, 0, -self.spin[i] * torque)
-            )
-            thrusts.append(thrust)
-            torques.append(torque)
-        flows = ca.horzcat(*inflow).T
-        return force, moment, ca.vertcat(*thrusts), ca.vertcat(*torques), *ca.horzsplit(flows)
-
-    def _body_derivative(self, state, speed, force, moment, params, speed_dot=None):
-        """The 12-state derivative under ``force``/``moment`` (body axes, gravity excluded)
-        with rotors at ``speed`` (n,) rad/s accelerating at ``speed_dot`` (n,) rad/s^2.
-
-        With :attr:`rotor_inertia` the rotors' angular momentum
-        ``h = sum_i spin_i J_i Omega_i b3`` adds ``-omega x h`` and their acceleration the
-        reaction ``-sum_i spin_i J_i Omega_dot_i b3`` (``speed_dot=None``: none, ideal
-        actuators). Works on any CasADi symbol type.
-        """
-        momentum = None
-        if self.rotor_inertia:
-            axis = ca.DM([0.0, 0.0, 1.0])
-            spin_inertia = ca.DM(self.spin) * params.rotor_inertia
-            momentum = axis * ca.dot(spin_inertia, speed)
-            if speed_dot is not None:
-                moment = moment - axis * ca.dot(spin_inertia, speed_dot)
-        return rigid_body_derivative(
-            state, force, moment, params.mass, params.inertia, params.gravity, momentum
-        )
+        return rotor_terms(self, state, speed, wind, params)[:4]
 
     def _build(self) -> None:
         sym, n = self.symbol, self.n_rotors
-        x = sym.sym("x", 12)
-        xm = sym.sym("x", 12 + n)
+        x = sym.sym("x", N_BODY_STATES)
+        xm = sym.sym("x", N_BODY_STATES + n)
         omega = sym.sym("omega", n)
         volts = sym.sym("v", n)
         wind = sym.sym("wind", 3)
@@ -281,10 +228,10 @@ class Model:
         p = sym.sym("p", len(self.parameters.names))
         params = self.parameters.unpack(p)
 
-        force, moment, thrust, torque, *flow = self._rotor_terms(x, omega, wind, params)
-        xdot = self._body_derivative(x, omega, force, moment, params)
+        force, moment, thrust, torque, *flow = rotor_terms(self, x, omega, wind, params)
+        xdot = body_derivative(self, x, omega, force, moment, params)
         accel = sym.sym("omega_dot", n)
-        xdot_accel = self._body_derivative(x, omega, force, moment, params, accel)
+        xdot_accel = body_derivative(self, x, omega, force, moment, params, accel)
         self.wrench_param = ca.Function(
             "wrench_param",
             [x, omega, wind, p],
@@ -297,11 +244,15 @@ class Model:
         )
 
         self._dynamics_accel_param = ca.Function(
-            "dynamics_accel_param", [x, omega, accel, wind, p], [xdot_accel]
+            "dynamics_accel_param",
+            [x, omega, accel, wind, p],
+            [xdot_accel],
+            ["x", "omega", "omega_dot", "wind", "p"],
+            ["xdot"],
         )
 
-        speeds = xm[12:]
-        m_force, m_moment, _, m_torque = self.rotor_loads(xm[:12], speeds, wind, params)
+        speeds = xm[ROTOR_SPEEDS]
+        m_force, m_moment, _, m_torque = self.rotor_loads(xm[:N_BODY_STATES], speeds, wind, params)
         speed_dot = motor_speed_derivative(
             volts,
             speeds,
@@ -313,7 +264,9 @@ class Model:
             params.rotor_inertia,
         )
         # The motors' own acceleration enters the body's reaction: one motor equation.
-        body_dot = self._body_derivative(xm[:12], speeds, m_force, m_moment, params, speed_dot)
+        body_dot = body_derivative(
+            self, xm[:N_BODY_STATES], speeds, m_force, m_moment, params, speed_dot
+        )
         self.dynamics_motors_param = ca.Function(
             "dynamics_motors_param",
             [xm, volts, wind, p],
@@ -358,77 +311,45 @@ class Model:
             ["A"],
         )
         self._positions_fun = ca.Function("positions", [p], [ca.horzcat(*positions)])
-        self._omega_max_fun = ca.Function(
-            "omega_max",
+        self.omega_max_param = ca.Function(
+            "omega_max_param",
             [p],
             [steady_state_speed(*(getattr(params, f) for f in _MOTOR_STEADY_FIELDS))],
+            ["p"],
+            ["omega_max"],
         )
 
-        # Nominal forms: the parameter vector enters as a constant, so SX folds it away.
-        p0 = ca.DM(self.parameters.values)
-        zero_wind = ca.DM.zeros(3, 1)
-        self.dynamics_wind = ca.Function(
-            "dynamics_wind",
-            [x, omega, wind],
-            [self.dynamics_param(x, omega, wind, p0)],
-            ["x", "omega", "wind"],
-            ["xdot"],
-        )
-        self.dynamics = ca.Function(
-            "dynamics",
-            [x, omega],
-            [self.dynamics_param(x, omega, zero_wind, p0)],
-            ["x", "omega"],
-            ["xdot"],
-        )
-        self.dynamics_accel = ca.Function(
-            "dynamics_accel",
-            [x, omega, accel],
-            [self._dynamics_accel_param(x, omega, accel, zero_wind, p0)],
-            ["x", "omega", "omega_dot"],
-            ["xdot"],
-        )
-        self.dynamics_motors_wind = ca.Function(
-            "dynamics_motors_wind",
-            [xm, volts, wind],
-            [self.dynamics_motors_param(xm, volts, wind, p0)],
-            ["x", "v", "wind"],
-            ["xdot"],
-        )
-        self.dynamics_motors = ca.Function(
-            "dynamics_motors",
-            [xm, volts],
-            [self.dynamics_motors_param(xm, volts, zero_wind, p0)],
-            ["x", "v"],
-            ["xdot"],
-        )
-        self.wrench = ca.Function(
-            "wrench",
-            [x, omega, wind],
-            list(self.wrench_param(x, omega, wind, p0)),
-            ["x", "omega", "wind"],
-            ["force", "moment", "thrust", "torque"],
-        )
+        self._build_nominal(p, x, xm, omega, volts, wind, load, accel, flow)
+
+    def _build_nominal(self, p, x, xm, omega, volts, wind, load, accel, flow) -> None:
+        """The nominal forms of the parametric Functions, without ``p`` (and without
+        ``wind`` where the name has no ``_wind``): the parameter vector enters as a
+        constant, so SX folds it away."""
+        p0, calm = ca.DM(self.parameters.values), ca.DM.zeros(3, 1)
+        forms = (  # name, parametric Function, its arguments, input names
+            ("dynamics_wind", self.dynamics_param, (x, omega, wind), (x, omega, wind, p0)),
+            ("dynamics", self.dynamics_param, (x, omega), (x, omega, calm, p0)),
+            ("dynamics_accel", self._dynamics_accel_param, (x, omega, accel),
+             (x, omega, accel, calm, p0)),
+            ("dynamics_motors_wind", self.dynamics_motors_param, (xm, volts, wind),
+             (xm, volts, wind, p0)),
+            ("dynamics_motors", self.dynamics_motors_param, (xm, volts), (xm, volts, calm, p0)),
+            ("wrench", self.wrench_param, (x, omega, wind), (x, omega, wind, p0)),
+            ("electrical", self.electrical_param, (xm, volts), (xm, volts, p0)),
+            ("hold_voltage", self.hold_voltage_param, (omega, load), (omega, load, p0)),
+        )  # fmt: skip
+        for name, parametric, inputs, arguments in forms:
+            outputs = parametric(*arguments)
+            outputs = list(outputs) if isinstance(outputs, tuple) else [outputs]
+            names_in = parametric.name_in()[: len(inputs)]
+            function = ca.Function(name, list(inputs), outputs, names_in, parametric.name_out())
+            setattr(self, name, function)
         self.inflow = ca.Function(
             "inflow",
             [x, omega, wind],
-            [ca.substitute(f, p, sym(p0)) for f in flow],
+            [ca.substitute(f, p, self.symbol(p0)) for f in flow],
             ["x", "omega", "wind"],
             ["induced", "hover_induced", "axial"],
-        )
-        self.electrical = ca.Function(
-            "electrical",
-            [xm, volts],
-            list(self.electrical_param(xm, volts, p0)),
-            ["x", "v"],
-            ["current", "power"],
-        )
-        self.hold_voltage = ca.Function(
-            "hold_voltage",
-            [omega, load],
-            [self.hold_voltage_param(omega, load, p0)],
-            ["omega", "torque"],
-            ["v"],
         )
 
     def __repr__(self) -> str:

@@ -15,7 +15,8 @@ from rotoropt.errors import GimbalLockError, SimulationError
 from rotoropt.model._integrators import ButcherTableau, as_tableau, explicit_rk_step
 from rotoropt.model._model import Model
 from rotoropt.model._resolve import as_model
-from rotoropt.physics._frames import rotation_body_from_inertial
+from rotoropt.physics._frames import GIMBAL_MARGIN, rotation_body_from_inertial
+from rotoropt.physics._rigid_body import ATTITUDE, N_BODY_STATES, RATES, THETA, VELOCITY
 from rotoropt.vehicle._parts import Vehicle
 
 __all__ = [
@@ -26,9 +27,6 @@ __all__ = [
     "first_bad_row",
     "simulate",
 ]
-
-GIMBAL_MARGIN = math.radians(0.5)
-"""How close to ``|theta| = pi/2`` (rad) a run may come before it is stopped."""
 
 
 @dataclass(frozen=True)
@@ -85,11 +83,11 @@ def first_bad_row(states: np.ndarray) -> tuple[int, str] | None:
     """
     finite = np.all(np.isfinite(states), axis=1)
     with np.errstate(invalid="ignore"):
-        locked = np.abs(states[:, 7]) >= math.pi / 2 - GIMBAL_MARGIN
+        locked = np.abs(states[:, THETA]) >= math.pi / 2 - GIMBAL_MARGIN
         runaway = (
             (np.max(np.abs(states[:, 0:3]), axis=1) > RUNAWAY_LIMITS["position"])
             | (np.max(np.abs(states[:, 3:6]), axis=1) > RUNAWAY_LIMITS["velocity"])
-            | (np.max(np.abs(states[:, 9:12]), axis=1) > RUNAWAY_LIMITS["rates"])
+            | (np.max(np.abs(states[:, RATES]), axis=1) > RUNAWAY_LIMITS["rates"])
         )
     bad = ~finite | locked | runaway
     if not bad.any():
@@ -119,7 +117,9 @@ def evaluation_failure(model: Model, error: RuntimeError, condition: str) -> str
 def flight_condition(state: np.ndarray, wind: np.ndarray) -> str:
     """The flight condition of a (12,) or (12 + n,) ``state`` in ``wind`` (3,) NED m/s, in
     words: climb rate, horizontal speed, wind, and the air's speed up through level discs."""
-    velocity = np.asarray(rotation_body_from_inertial(*state[6:9]), dtype=float).T @ state[3:6]
+    velocity = (
+        np.asarray(rotation_body_from_inertial(*state[ATTITUDE]), dtype=float).T @ state[VELOCITY]
+    )
     air = velocity - np.asarray(wind, dtype=float).ravel()
     return (
         f"climb {0.0 - velocity[2]:.3g} m/s, horizontal speed {np.hypot(*velocity[:2]):.3g} m/s, "
@@ -180,14 +180,14 @@ def simulate(
     if not (dt > 0 and math.isfinite(dt)):
         raise ValueError(f"dt = {dt!r}: the step must be a positive time in seconds")
     n = model.n_rotors
-    nx = 12 + n if motors else 12
+    nx = N_BODY_STATES + n if motors else N_BODY_STATES
     x0 = np.asarray(x0, dtype=float).ravel()
     if x0.shape != (nx,):
         raise ValueError(
             f"x0 has shape {x0.shape}; expected ({nx},) "
             f"({'12 + n rotor speeds' if motors else '12 rigid-body states'})"
         )
-    check_attitude(x0[7], what="the initial state")
+    check_attitude(x0[THETA], what="the initial state")
     steps = max(1, int(round(duration / dt)))
     time = np.arange(steps + 1) * dt
     if callable(inputs):

@@ -13,6 +13,7 @@ import casadi as ca
 import numpy as np
 
 __all__ = [
+    "GIMBAL_MARGIN",
     "euler_rates_matrix",
     "rot_x",
     "rot_y",
@@ -22,6 +23,11 @@ __all__ = [
     "skew",
     "wrap_angle",
 ]
+
+
+GIMBAL_MARGIN = math.radians(0.5)
+"""How close to ``|theta| = pi/2`` (rad) a state may come: the ZYX Euler angles are
+singular there (gimbal lock), so runs stop and trims are refused within this margin."""
 
 
 def rot_x(angle):

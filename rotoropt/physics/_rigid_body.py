@@ -69,9 +69,9 @@ def rigid_body_derivative(state, force, moment, mass, inertia, gravity, rotor_mo
     -------
     (12, 1) CasADi expression
     """
-    velocity = state[3:6]
+    velocity = state[VELOCITY]
     phi, theta, psi = state[6], state[7], state[8]
-    rates = state[9:12]
+    rates = state[RATES]
     r_nb = rotation_body_from_inertial(phi, theta, psi)
     position_dot = r_nb.T @ velocity
     velocity_dot = force / mass + r_nb @ ca.vertcat(0, 0, gravity) - ca.cross(rates, velocity)

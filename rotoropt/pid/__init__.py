@@ -10,10 +10,12 @@ from ._gains import GAIN_NAMES as GAIN_NAMES
 from ._gains import GainLayout as GainLayout
 from ._gains import PidGains as PidGains
 from ._gains import default_gains as default_gains
-from ._gains import load_gains as load_gains
-from ._gains import save_gains as save_gains
+from ._gains_file import load_gains as load_gains
+from ._gains_file import save_gains as save_gains
+from ._law import controller_state_size as controller_state_size
 from ._margins import LoopMargins as LoopMargins
 from ._margins import loop_margins as loop_margins
+from ._margins import loop_responses as loop_responses
 from ._margins_input import InputMargins as InputMargins
 from ._margins_input import input_margins as input_margins
 
@@ -23,9 +25,11 @@ __all__ = [
     "InputMargins",
     "LoopMargins",
     "PidGains",
+    "controller_state_size",
     "default_gains",
     "input_margins",
     "load_gains",
     "loop_margins",
+    "loop_responses",
     "save_gains",
 ]

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import casadi as ca
 
 from rotoropt.physics._frames import rotation_inertial_from_body, wrap_angle
+from rotoropt.physics._rigid_body import RATES
 from rotoropt.pid._feedforward import attitude_for_acceleration as _attitude_for_acceleration
 from rotoropt.pid._gains import GAIN_NAMES
 from rotoropt.pid._mixer import prioritised_allocation
@@ -262,7 +263,7 @@ def inner_update(
     n = allocation.shape[1]
     sl = state_slices(n)
     phi, theta, psi = measured[6], measured[7], measured[8]
-    rates = measured[9:12]
+    rates = measured[RATES]
     acc = state[sl["acc_des"]]
     phi_ref, theta_ref = _attitude_for_acceleration(acc, psi, gravity)
     # Attitude-rate feed-forward: the exact directional derivative of the inversion above

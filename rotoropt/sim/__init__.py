@@ -1,9 +1,13 @@
 """Layer 6: closed-loop flights: :func:`fly` (one flight, the PID compiled or any
 :class:`Controller`), :func:`fly_batch` (many PID flights in one compiled call), their
 :class:`FlightResult` and :class:`BatchResult`, the compiled :class:`ClosedLoop` and
-:func:`flight_metrics`. See docs/closed-loop.md.
+:func:`flight_metrics`; for benchmarks and custom loops, the pieces ``fly`` and
+``fly_batch`` run: :func:`initial_state`, :func:`initial_controller_state`,
+:func:`batched_function` and their chunk sizes. See docs/closed-loop.md.
 """
 
+from ._batch import CHUNK_COLUMNS as CHUNK_COLUMNS
+from ._batch import batched_function as batched_function
 from ._batch import fly_batch as fly_batch
 from ._closed_loop import ClosedLoop as ClosedLoop
 from ._fly import Controller as Controller
@@ -12,14 +16,22 @@ from ._metrics import FlightMetrics as FlightMetrics
 from ._metrics import flight_metrics as flight_metrics
 from ._results import BatchResult as BatchResult
 from ._results import FlightResult as FlightResult
+from ._setup import CHUNK_SECONDS as CHUNK_SECONDS
+from ._setup import initial_controller_state as initial_controller_state
+from ._setup import initial_state as initial_state
 
 __all__ = [
+    "CHUNK_COLUMNS",
+    "CHUNK_SECONDS",
     "BatchResult",
     "ClosedLoop",
     "Controller",
     "FlightMetrics",
     "FlightResult",
+    "batched_function",
     "flight_metrics",
     "fly",
     "fly_batch",
+    "initial_controller_state",
+    "initial_state",
 ]

@@ -13,15 +13,15 @@ import numpy as np
 from rotoropt._util.fast_call import BoundFunction
 from rotoropt.analysis._allocation import hover_rotor_speeds
 from rotoropt.disturbances._models import Disturbances
+from rotoropt.physics._rigid_body import N_BODY_STATES
 from rotoropt.pid._gains import PidGains
 from rotoropt.sim._results import BatchResult
 
-__all__ = ["fly_batch"]
+__all__ = ["CHUNK_COLUMNS", "batched_function", "fly_batch"]
 
-_CHUNK_COLUMNS = 20_000
-"""Flight-periods per call at most: bounds the buffers (about 2 kB per flight-period)
-to tens of MB however many flights; the speed barely depends on it (measured from 2 to
-100 periods per call for 1,000 flights)."""
+CHUNK_COLUMNS = 20_000
+"""Flight-periods per call at most: bounds the buffers (about 2 kB per flight-period) to
+tens of MB however many flights, at no cost in speed (docs/closed-loop.md)."""
 
 
 def _as_list(value, name: str) -> list:
@@ -179,11 +179,13 @@ def fly_batch(
         inputs["p"].append(dist.parameters[starts].T)
         inputs["wind"].append(dist.wind.reshape(periods, 3 * k_steps).T)
         inputs["health"].append(dist.rotor_health[starts].T)
-        inputs["noise"].append(dist.noise[noise_rows].reshape(periods, 12 * loop.inner_per_outer).T)
+        inputs["noise"].append(
+            dist.noise[noise_rows].reshape(periods, N_BODY_STATES * loop.inner_per_outer).T
+        )
     blocks = {k: np.stack(v, axis=1) for k, v in inputs.items()}  # (rows, count, periods)
 
     period = runner(loop, "period", lambda: loop.period, compiled)
-    chunk = max(1, min(int(round(CHUNK_SECONDS / loop.period_time)), _CHUNK_COLUMNS // count))
+    chunk = max(1, min(int(round(CHUNK_SECONDS / loop.period_time)), CHUNK_COLUMNS // count))
     states = [np.array(x).T]
     totals_hist = [np.zeros((2, count))]
     x_now, xc_now, tot_now = np.array(x).T, np.array(xc).T, np.zeros((2, count))
@@ -194,7 +196,7 @@ def fly_batch(
     for start in range(0, periods, chunk):
         n_per = min(chunk, periods - start)
         if n_per not in bound:
-            bound[n_per] = BoundFunction(_batched(loop, period, n_per, count, threads))
+            bound[n_per] = BoundFunction(batched_function(loop, period, n_per, count, threads))
             repeated[n_per] = (np.repeat(g_all, n_per, axis=1), np.repeat(pc_all, n_per, axis=1))
         cols = slice(start, start + n_per)
         # The batch fails as a whole; the message gives the first flight's condition.
@@ -243,7 +245,7 @@ def fly_batch(
 
 def _columns(block: np.ndarray, cols: slice) -> np.ndarray:
     """(rows, count, periods) per-flight inputs -> the chunk's flight-major
-    (rows, count * n_per) columns, as :func:`_batched` reads them."""
+    (rows, count * n_per) columns, as :func:`batched_function` reads them."""
     return block[:, :, cols].reshape(block.shape[0], -1)
 
 
@@ -253,14 +255,15 @@ def _split(matrix, count: int, periods: int) -> np.ndarray:
     return a.reshape(a.shape[0], count, periods)
 
 
-def _batched(loop, period: ca.Function, periods: int, count: int, threads: int) -> ca.Function:
+def batched_function(
+    loop, period: ca.Function, periods: int, count: int, threads: int
+) -> ca.Function:
     """``periods`` periods of one flight (``mapaccum``), mapped over ``count`` flights.
 
     Inputs and outputs are flight-major: column ``b * periods + k`` is flight ``b`` at
     period ``k`` (the accumulated inputs, x, xc and totals, have one column per flight).
     Mapping the time loop, rather than iterating a mapped period, keeps each flight's
-    state in cache and builds in a fraction of a second for thousands of flights (the
-    other order took 1.3 s to build for 1,000).
+    state in cache and builds in a fraction of a second for thousands of flights.
     """
 
     def build():

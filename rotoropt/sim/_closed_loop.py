@@ -26,7 +26,7 @@ import casadi as ca
 from rotoropt._util.memo import derived
 from rotoropt.model._integrators import ButcherTableau, as_tableau, explicit_rk_step
 from rotoropt.model._model import Model
-from rotoropt.physics._motor import steady_state_speed
+from rotoropt.physics._rigid_body import N_BODY_STATES, ROTOR_SPEEDS
 from rotoropt.pid._feedforward import drag_feedforward
 from rotoropt.pid._gains import GAIN_NAMES, PidGains
 from rotoropt.pid._law import (
@@ -123,7 +123,7 @@ class ClosedLoop:
         """Physics steps per outer period."""
         n = model.n_rotors
         self.sizes = _Sizes(
-            nx=12 + n if motors else 12,
+            nx=N_BODY_STATES + n if motors else N_BODY_STATES,
             nc=controller_state_size(n),
             n_rotors=n,
             n_params=len(model.parameters.names),
@@ -165,13 +165,10 @@ class ClosedLoop:
         sym, n, model = self.model.symbol, self.model.n_rotors, self.model
         omega = sym.sym("omega", n)
         p = sym.sym("p", self.sizes.n_params)
-        torque = model.wrench_param(ca.DM.zeros(12), omega, ca.DM.zeros(3), p)[3]
+        torque = model.wrench_param(ca.DM.zeros(N_BODY_STATES), omega, ca.DM.zeros(3), p)[3]
         hold = model.hold_voltage_param(omega, torque, p)
         slope = ca.diag(ca.jacobian(hold, omega))
-        params = model.parameters.unpack(p)
-        omega_max = steady_state_speed(
-            params.v_max, params.k_e, params.k_tau, params.resistance, params.k_df, params.k_torque
-        )
+        omega_max = model.omega_max_param(p)
         return ca.Function(
             "motor_inverse",
             [omega, p],
@@ -185,7 +182,7 @@ class ClosedLoop:
         if self.motors:
             hold, slope, _ = self.motor_inverse(omega_cmd, pc)
             v_max = self.model.parameters.unpack(p).v_max
-            volts = speed_loop_voltage(omega_cmd, x[12:], motor_gain, hold, slope, v_max)
+            volts = speed_loop_voltage(omega_cmd, x[ROTOR_SPEEDS], motor_gain, hold, slope, v_max)
             x_motor = x
             x_next = self._rk(x, volts, wind, p)
         else:
@@ -256,15 +253,15 @@ class ClosedLoop:
         pc = sym.sym("p_ctrl", s.n_params)
         wind = sym.sym("wind", 3 * self.steps)
         health = sym.sym("health", s.n_rotors)
-        noise = sym.sym("noise", 12 * self.inner_per_outer)
+        noise = sym.sym("noise", N_BODY_STATES * self.inner_per_outer)
         motor_gain = gains[GAIN_NAMES.index("motor_p")]
 
         x = x_in
-        outer = self.outer(x[:12] + noise[:12], ref, gains, pc, xc)
+        outer = self.outer(x[:N_BODY_STATES] + noise[:N_BODY_STATES], ref, gains, pc, xc)
         xc_k, energy, sat_time = outer.state, totals[0], totals[1]
         columns = []
         for j in range(self.inner_per_outer):
-            measured = x[:12] + noise[12 * j : 12 * (j + 1)]
+            measured = x[:N_BODY_STATES] + noise[N_BODY_STATES * j : N_BODY_STATES * (j + 1)]
             inner = self.inner(measured, xc_k, gains, pc, health)
             xc_k = inner.state
             internals = ca.vertcat(

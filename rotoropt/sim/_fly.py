@@ -19,6 +19,7 @@ from rotoropt.model._model import Model
 from rotoropt.model._simulate import (
     first_bad_row,
 )
+from rotoropt.physics._rigid_body import N_BODY_STATES
 from rotoropt.pid._gains import PidGains
 from rotoropt.pid._law import INTERNAL_NAMES
 from rotoropt.sim._results import FlightResult
@@ -171,7 +172,7 @@ def _fly_pid(model, reference, gains, disturbances, duration, dt, motors, x0, co
         "wind": dist.wind.reshape(periods, 3 * k_steps).T,
         "health": dist.rotor_health[starts].T,
         "noise": dist.noise[(starts[:, None] + inner[None, :]).ravel()]
-        .reshape(periods, 12 * loop.inner_per_outer)
+        .reshape(periods, N_BODY_STATES * loop.inner_per_outer)
         .T,
     }
     function = runner(loop, "period", lambda: loop.period, compiled)

@@ -11,6 +11,7 @@ import numpy as np
 from rotoropt._util.fast_call import BoundFunction
 from rotoropt._util.threads import one_blas_thread
 from rotoropt.errors import SimulationError
+from rotoropt.physics._rigid_body import N_BODY_STATES
 from rotoropt.sim._closed_loop import whole_multiple
 from rotoropt.sim._results import FlightResult
 
@@ -76,7 +77,7 @@ def fly_python(
             health = dist.rotor_health[k].copy()
             set_health(health.copy())
         measured = x.copy()
-        measured[:12] += dist.noise[k]
+        measured[:N_BODY_STATES] += dist.noise[k]
         command = np.asarray(controller(float(time[k]), measured, ref[k].copy()), dtype=float)
         command = command.ravel()
         if command.shape != (n,) or not np.all(np.isfinite(command)):

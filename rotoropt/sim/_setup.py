@@ -30,6 +30,16 @@ from rotoropt.model._simulate import (
     flight_condition,
 )
 from rotoropt.physics._frames import rotation_inertial_from_body
+from rotoropt.physics._rigid_body import (
+    N_BODY_STATES,
+    PHI,
+    POSITION,
+    PSI,
+    RATES,
+    ROTOR_SPEEDS,
+    THETA,
+    VELOCITY,
+)
 from rotoropt.pid._gains import PidGains, default_gains
 from rotoropt.pid._law import state_slices
 from rotoropt.sim._closed_loop import ClosedLoop
@@ -132,17 +142,17 @@ def initial_state(model: Model, x0, reference_row: np.ndarray, motors: bool) -> 
     """The plant's initial state: ``x0`` or hover at ``reference_row`` (see :func:`start_row`)."""
     hover = hover_rotor_speeds(model)
     if x0 is None:
-        x = np.zeros(12)
-        x[0:3] = reference_row[0:3]
-        x[8] = reference_row[9]
+        x = np.zeros(N_BODY_STATES)
+        x[POSITION] = reference_row[0:3]
+        x[PSI] = reference_row[9]
     else:
         x = np.asarray(x0, dtype=float).ravel()
     n = model.n_rotors
-    if x.shape == (12,) and motors:
+    if x.shape == (N_BODY_STATES,) and motors:
         x = np.concatenate([x, hover])
-    expected = 12 + n if motors else 12
+    expected = N_BODY_STATES + n if motors else N_BODY_STATES
     if x.shape != (expected,):
-        raise ValueError(f"x0 has shape {x.shape}; expected (12,) or ({12 + n},)")
+        raise ValueError(f"x0 has shape {x.shape}; expected (12,) or ({N_BODY_STATES + n},)")
     if not np.all(np.isfinite(x)):
         raise ValueError(f"x0 = {x.tolist()} is not finite")
     check_attitude(x[7], what="x0")
@@ -152,9 +162,9 @@ def initial_state(model: Model, x0, reference_row: np.ndarray, motors: bool) -> 
 def initial_controller_state(loop: ClosedLoop, x: np.ndarray, reference_row, hover) -> np.ndarray:
     sl = state_slices(loop.model.n_rotors)
     xc = np.zeros(loop.sizes.nc)
-    r_bn = np.asarray(rotation_inertial_from_body(x[6], x[7], x[8]), dtype=float)
-    xc[sl["vel_prev"]] = r_bn @ x[3:6]
-    xc[sl["rate_prev"]] = x[9:12]
+    r_bn = np.asarray(rotation_inertial_from_body(x[PHI], x[THETA], x[PSI]), dtype=float)
+    xc[sl["vel_prev"]] = r_bn @ x[VELOCITY]
+    xc[sl["rate_prev"]] = x[RATES]
     xc[sl["yaw_ref"]] = reference_row[9]
     xc[sl["acc_ff_prev"]] = reference_row[6:9]  # no jerk spike at the first update
     xc[sl["omega_cmd"]] = hover
@@ -252,7 +262,7 @@ def check_model_arguments(model: Model, disturbances, x0, motors: bool) -> None:
     if x0 is not None:
         x = np.asarray(x0, dtype=float).ravel()
         n = model.n_rotors
-        shapes = ((12,), (12 + n,)) if motors else ((12,),)
+        shapes = ((N_BODY_STATES,), (N_BODY_STATES + n,)) if motors else ((N_BODY_STATES,),)
         if x.shape not in shapes or not np.all(np.isfinite(x)):
             raise ValueError(
                 f"x0 = {np.array2string(x, precision=4)}: expected {' or '.join(map(str, shapes))}"
@@ -294,7 +304,7 @@ def build_result(
         state=state,
         state_names=model.motor_state_names if loop.motors else model.state_names,
         reference=ref,
-        rotor_speed=state[:, 12:] if loop.motors else command,
+        rotor_speed=state[:, ROTOR_SPEEDS] if loop.motors else command,
         rotor_command=command,
         voltage=held(log[:, layout["voltage"]]),
         current=held(log[:, layout["current"]]),

@@ -22,7 +22,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from rotoropt.model._model import Model
-from rotoropt.pid._gains import PidGains, default_gains, save_gains
+from rotoropt.pid._gains import PidGains, default_gains
+from rotoropt.pid._gains_file import save_gains
 from rotoropt.pid._margins import LoopMargins, loop_margins
 from rotoropt.pid._margins_input import InputMargins, input_margins
 from rotoropt.sim._setup import resolve_model

@@ -26,11 +26,9 @@ import casadi as ca
 import numpy as np
 
 import rotoropt
-from rotoropt._util.codegen import compiled_or_vm
-from rotoropt._util.fast_call import BufferedFunction
-from rotoropt.pid._law import controller_state_size
-from rotoropt.sim._closed_loop import ClosedLoop
-from rotoropt.sim._setup import initial_controller_state, loop_for
+from rotoropt.codegen import BufferedFunction, compiled_or_vm
+from rotoropt.pid import controller_state_size
+from rotoropt.sim import ClosedLoop, initial_controller_state
 
 __all__ = [
     "CONTROLLERS",
@@ -182,7 +180,7 @@ def time_pid_steps(
     """
     function = pid_period_function(model, gains)
     buffered = BufferedFunction(compiled_or_vm(function, None)[0])
-    loop = loop_for(model, gains, dt, True, log=True)
+    loop = ClosedLoop.for_gains(model, gains, dt=dt, motors=True, log=True)
     per_outer, per_inner = loop.steps, loop.steps_per_inner
     m = loop.inner_per_outer
     hover = rotoropt.analysis.hover_rotor_speeds(model)

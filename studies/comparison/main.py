@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 import rotoropt
-from rotoropt._util.output import atomic_write_text, study_folder
+from rotoropt.files import atomic_write_text, study_folder
 
 __all__ = ["add_arguments", "main", "run_study"]
 
