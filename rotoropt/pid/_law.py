@@ -32,6 +32,13 @@ from rotoropt.physics._rigid_body import RATES
 from rotoropt.pid._feedforward import attitude_for_acceleration as _attitude_for_acceleration
 from rotoropt.pid._gains import GAIN_NAMES
 from rotoropt.pid._mixer import prioritised_allocation
+from rotoropt.references._curves import (
+    REF_ACCELERATION,
+    REF_POSITION,
+    REF_VELOCITY,
+    REF_YAW,
+    REF_YAW_RATE,
+)
 
 __all__ = [
     "CONTROLLER_STATE",
@@ -157,7 +164,7 @@ def outer_update(
     sl = state_slices(n_rotors)
     position, velocity_body, euler = measured[0:3], measured[3:6], measured[6:9]
     velocity = rotation_inertial_from_body(euler[0], euler[1], euler[2]) @ velocity_body
-    error = reference[0:3] - position
+    error = reference[REF_POSITION] - position
     kp = _vec(g, "pos_p", "xyz")
     v_ref_xy = ca.vertcat(
         _sqrt_p(error[0], kp[0], g["max_accel_xy"]), _sqrt_p(error[1], kp[1], g["max_accel_xy"])
@@ -178,11 +185,13 @@ def outer_update(
     integral = state[sl["vel_int"]]
     wanted = (
         _vec(g, "vel_p", "xyz") * v_error + integral - _vec(g, "vel_d", "xyz") * dfilt
-    ) + reference[6:9]
+    ) + reference[REF_ACCELERATION]
     if drag is None:
         drag_acc, drag_rate = ca.DM.zeros(3, 1), ca.DM.zeros(3, 1)
     else:
-        drag_acc, drag_rate = drag(reference[3:6], wanted, reference[6:9], euler[2])
+        drag_acc, drag_rate = drag(
+            reference[REF_VELOCITY], wanted, reference[REF_ACCELERATION], euler[2]
+        )
     unsat = wanted - drag_acc  # what thrust and gravity alone must give
     limits = (gravity, g["max_tilt"], g["max_accel_up"], g["max_accel_down"])
     acc, xy_scale = _limited_acceleration(unsat, *limits)
@@ -200,13 +209,13 @@ def outer_update(
         _clamp_integrator(integral[0:2], increment[0:2], out_xy, g["int_limit_xy"]),
         _clamp_integrator(integral[2], increment[2], out_z, g["int_limit_z"]),
     )
-    yaw_ref, yaw_rate = reference[9], reference[10]
+    yaw_ref, yaw_rate = reference[REF_YAW], reference[REF_YAW_RATE]
     # Jerk of the reference from successive acceleration feed-forwards (one outer period
     # behind), less the drag's rate along the reference, carried through the tilt and
     # vertical limits (at the tilt limit only the direction may turn; without this the
     # attitude-rate feed-forward drove the tilt 6 deg past the limit on figure-eights). The
     # inner loop turns it into an attitude-rate feed-forward.
-    jerk = (reference[6:9] - state[sl["acc_ff_prev"]]) / period - drag_rate
+    jerk = (reference[REF_ACCELERATION] - state[sl["acc_ff_prev"]]) / period - drag_rate
     jerk = _limited_acceleration_rate(unsat, jerk, *limits)
     new_state = ca.vertcat(
         new_integral,
@@ -215,7 +224,7 @@ def outer_update(
         acc,
         yaw_ref,
         yaw_rate,
-        reference[6:9],
+        reference[REF_ACCELERATION],
         jerk,
         state[sl["rate_int"].start :],
     )

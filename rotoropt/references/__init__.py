@@ -1,10 +1,18 @@
 """Reference trajectories, in one namespace: ``rotoropt.references.circle(...)``.
 
-The reference shapes are available at the top level too (``rotoropt.references.circle``);
-``reference_demand``, ``feasible_time_scale`` and ``TimeScaled`` (what a reference asks
-of a vehicle) only here. See ``docs/references-and-disturbances.md``.
+Layer 4. The shapes (:func:`hold`, :func:`step`, :func:`waypoints`, :func:`circle`,
+:func:`figure_eight`, :func:`helix`, :func:`min_snap`), what a reference asks of a vehicle
+(:func:`reference_demand`, :func:`feasible_time_scale`, :class:`TimeScaled`) and the columns
+of a reference row (:data:`REFERENCE_FIELDS`; by name :data:`REF_POSITION`,
+:data:`REF_VELOCITY`, :data:`REF_ACCELERATION`, :data:`REF_YAW`, :data:`REF_YAW_RATE`).
+See ``docs/references-and-disturbances.md``.
 """
 
+from rotoropt.references._curves import REF_ACCELERATION as REF_ACCELERATION
+from rotoropt.references._curves import REF_POSITION as REF_POSITION
+from rotoropt.references._curves import REF_VELOCITY as REF_VELOCITY
+from rotoropt.references._curves import REF_YAW as REF_YAW
+from rotoropt.references._curves import REF_YAW_RATE as REF_YAW_RATE
 from rotoropt.references._curves import REFERENCE_FIELDS as REFERENCE_FIELDS
 from rotoropt.references._curves import Curve as Curve
 from rotoropt.references._curves import Hold as Hold

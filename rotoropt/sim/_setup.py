@@ -42,6 +42,7 @@ from rotoropt.physics._rigid_body import (
 )
 from rotoropt.pid._gains import PidGains, default_gains
 from rotoropt.pid._law import state_slices
+from rotoropt.references._curves import REF_ACCELERATION, REF_POSITION, REF_YAW
 from rotoropt.sim._closed_loop import ClosedLoop
 from rotoropt.sim._results import FlightResult
 from rotoropt.vehicle._parts import Vehicle
@@ -133,8 +134,8 @@ def start_row(reference, row: np.ndarray) -> np.ndarray:
     """The reference row just before t = 0: a step's start point and heading."""
     row = np.array(row, dtype=float)
     if getattr(reference, "step_from", None) is not None:
-        row[0:3] = reference.step_from
-        row[9] = getattr(reference, "start_yaw", row[9])
+        row[REF_POSITION] = reference.step_from
+        row[REF_YAW] = getattr(reference, "start_yaw", row[REF_YAW])
     return row
 
 
@@ -143,8 +144,8 @@ def initial_state(model: Model, x0, reference_row: np.ndarray, motors: bool) -> 
     hover = hover_rotor_speeds(model)
     if x0 is None:
         x = np.zeros(N_BODY_STATES)
-        x[POSITION] = reference_row[0:3]
-        x[PSI] = reference_row[9]
+        x[POSITION] = reference_row[REF_POSITION]
+        x[PSI] = reference_row[REF_YAW]
     else:
         x = np.asarray(x0, dtype=float).ravel()
     n = model.n_rotors
@@ -165,8 +166,8 @@ def initial_controller_state(loop: ClosedLoop, x: np.ndarray, reference_row, hov
     r_bn = np.asarray(rotation_inertial_from_body(x[PHI], x[THETA], x[PSI]), dtype=float)
     xc[sl["vel_prev"]] = r_bn @ x[VELOCITY]
     xc[sl["rate_prev"]] = x[RATES]
-    xc[sl["yaw_ref"]] = reference_row[9]
-    xc[sl["acc_ff_prev"]] = reference_row[6:9]  # no jerk spike at the first update
+    xc[sl["yaw_ref"]] = reference_row[REF_YAW]
+    xc[sl["acc_ff_prev"]] = reference_row[REF_ACCELERATION]  # no jerk spike at the first update
     xc[sl["omega_cmd"]] = hover
     return xc
 
