@@ -71,7 +71,7 @@ def test_constant_thrust_climb(models):
     np.testing.assert_allclose(result["w"][-1], acceleration * t, rtol=1e-12)
     assert acceleration == pytest.approx(-0.2 * vehicle.gravity, rel=1e-12)
     # No rotation, no horizontal motion (rounding only).
-    assert np.max(np.abs(result.states[:, [0, 1, 3, 4, 6, 7, 8, 9, 10, 11]])) < 1e-12
+    assert np.max(np.abs(result.state[:, [0, 1, 3, 4, 6, 7, 8, 9, 10, 11]])) < 1e-12
 
 
 def test_cvodes_matches_an_exponential():
@@ -124,9 +124,9 @@ def test_integrator_is_one_name_everywhere(models):
     hover = rotoropt.analysis.hover_rotor_speeds(model)
     runs = {}
     for key, kwargs in {"name": {"integrator": "rk3"}, "tableau": {"integrator": RK3}}.items():
-        runs[key] = simulate(model, np.zeros(12), hover * 1.01, duration=0.05, **kwargs).states
+        runs[key] = simulate(model, np.zeros(12), hover * 1.01, duration=0.05, **kwargs).state
     with pytest.warns(DeprecationWarning, match="integrator="):
-        runs["old"] = simulate(model, np.zeros(12), hover * 1.01, duration=0.05, tableau=RK3).states
+        runs["old"] = simulate(model, np.zeros(12), hover * 1.01, duration=0.05, tableau=RK3).state
     np.testing.assert_array_equal(runs["name"], runs["tableau"])
     np.testing.assert_array_equal(runs["name"], runs["old"])
     assert set(INTEGRATORS) == {"euler", "heun", "rk3", "rk4"}

@@ -25,13 +25,15 @@ def test_result_columns_and_time(quad):
     model, omega = quad
     result = rotoropt.simulate(model, np.zeros(12), omega, duration=0.2, dt=DT)
     assert result.time.shape == (201,) and result.time[-1] == pytest.approx(0.2, rel=1e-12)
-    assert result.states.shape == (201, 12) and result.inputs.shape == (201, 4)
-    np.testing.assert_array_equal(result["theta"], result.states[:, 7])
+    assert result.state.shape == (201, 12) and result.inputs.shape == (201, 4)
+    with pytest.warns(DeprecationWarning, match=r"use \.state"):
+        assert result.states is result.state  # the former name, for one release
+    np.testing.assert_array_equal(result["theta"], result.state[:, 7])
     np.testing.assert_array_equal(result["Omega_3"], omega[2])
     with pytest.raises(KeyError, match="no column 'altitude'"):
         result["altitude"]
     # Hover stays hover (rounding of m g over 200 steps).
-    assert np.max(np.abs(result.states)) < 1e-12
+    assert np.max(np.abs(result.state)) < 1e-12
 
 
 def test_inputs_as_a_function_of_time(quad):

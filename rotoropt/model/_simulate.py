@@ -33,14 +33,15 @@ __all__ = [
 class SimulationResult:
     """Time histories of an open-loop run.
 
-    ``states[k]`` is the state at ``time[k]`` and ``inputs[k]`` the input held from
+    ``state[k]`` is the state at ``time[k]`` and ``inputs[k]`` the input held from
     ``time[k]`` to ``time[k + 1]`` (the last row repeats the final input).
     """
 
     time: np.ndarray
     """(N + 1,) s."""
-    states: np.ndarray
-    """(N + 1, nx), SI units, columns named by :attr:`state_names`."""
+    state: np.ndarray
+    """(N + 1, nx), SI units, columns named by :attr:`state_names` (``state`` as in
+    :class:`~rotoropt.sim.FlightResult`)."""
     inputs: np.ndarray
     """(N + 1, nu): rotor speeds (rad/s) or, with motors, voltages (V)."""
     state_names: tuple[str, ...]
@@ -49,7 +50,7 @@ class SimulationResult:
     def __getitem__(self, name: str) -> np.ndarray:
         """The column named ``name``, from the states or the inputs."""
         if name in self.state_names:
-            return self.states[:, self.state_names.index(name)]
+            return self.state[:, self.state_names.index(name)]
         if name in self.input_names:
             return self.inputs[:, self.input_names.index(name)]
         raise KeyError(
@@ -57,8 +58,18 @@ class SimulationResult:
         )
 
     @property
+    def states(self) -> np.ndarray:
+        """Deprecated name of :attr:`state`."""
+        warnings.warn(
+            "SimulationResult.states is deprecated; use .state (as in FlightResult)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return self.state
+
+    @property
     def final_state(self) -> np.ndarray:
-        return self.states[-1]
+        return self.state[-1]
 
 
 def check_attitude(theta: float, *, what: str = "the attitude") -> None:
