@@ -263,18 +263,31 @@ def closed_loop_functions(model: Model, gains: PidGains, motors: bool, dt: float
 
 
 def controller_functions(model: Model, gains: PidGains, motors: bool, dt: float):
+    """The controller alone, as its three rates run it: the outer update, the inner update
+    and (with motors) the rotor speed loop, each with its signature and example inputs."""
     loop = ClosedLoop.for_gains(model, gains, dt=dt, motors=motors, log=False)
-    n, nc = model.n_rotors, loop.sizes.nc
     pc = ca.DM(model.parameters.values)
-    ctrl = model.parameters.unpack(pc)
+    g = ca.SX.sym("gains", len(GAIN_NAMES))
+    ref_row = np.zeros(len(REFERENCE_FIELDS))
+    ref_row[2] = -1.0
+    y0 = np.zeros(N_BODY_STATES)
+    xc0 = initial_controller_state(loop, y0, ref_row, _hover(model))
+    items = [
+        _outer_item(loop, gains, g, pc, (y0, xc0, ref_row, gains.vector())),
+        _inner_item(loop, gains, g, pc, (y0, xc0, gains.vector(), np.ones(model.n_rotors))),
+    ]
+    if motors:
+        items.append(_speed_loop_item(loop, gains, g, pc, dt))
+    return items
+
+
+def _outer_item(loop: ClosedLoop, gains: PidGains, g, pc, example):
+    n, nc = loop.model.n_rotors, loop.sizes.nc
     y = ca.SX.sym("y", N_BODY_STATES)
     xc = ca.SX.sym("xc", nc)
     ref = ca.SX.sym("ref", len(REFERENCE_FIELDS))
-    g = ca.SX.sym("gains", len(GAIN_NAMES))
-    health = ca.SX.sym("health", n)
-
     outer = loop.outer(y, ref, g, pc, xc)
-    outer_fun = ca.Function(
+    function = ca.Function(
         "controller_outer",
         [y, xc, ref, g],
         [outer.state, outer.velocity_ref, outer.acceleration_ref],
@@ -282,6 +295,25 @@ def controller_functions(model: Model, gains: PidGains, motors: bool, dt: float)
         ["xc_next", "velocity_ref", "acceleration_ref"],
         {"cse": True},
     )
+    signature = FunctionSignature(
+        "controller_outer",
+        "position and velocity loops: new held acceleration set point (in xc)",
+        gains.outer_rate,
+        (_measured_port(), _controller_state_port(n), _reference_port(), _gains_port()),
+        (
+            _controller_state_port(n, "xc_next", "controller state after the update"),
+            Port("velocity_ref", 3, "velocity set point, NED (m/s)"),
+            Port("acceleration_ref", 3, "acceleration set point, NED (m/s^2)"),
+        ),
+    )
+    return function, signature, example
+
+
+def _inner_item(loop: ClosedLoop, gains: PidGains, g, pc, example):
+    n, nc = loop.model.n_rotors, loop.sizes.nc
+    y = ca.SX.sym("y", N_BODY_STATES)
+    xc = ca.SX.sym("xc", nc)
+    health = ca.SX.sym("health", n)
     inner = loop.inner(y, xc, g, pc, health)
     internals = ca.vertcat(
         inner.attitude_ref,
@@ -290,7 +322,7 @@ def controller_functions(model: Model, gains: PidGains, motors: bool, dt: float)
         inner.moment_ref,
         inner.scales,
     )
-    inner_fun = ca.Function(
+    function = ca.Function(
         "controller_inner",
         [y, xc, g, health],
         [inner.state, inner.omega_cmd, inner.saturated, internals],
@@ -304,83 +336,61 @@ def controller_functions(model: Model, gains: PidGains, motors: bool, dt: float)
         for group in ("attitude_ref", "rate_ref", "thrust_ref", "moment_ref", "allocation_scale")
         for c in groups[group]
     )
-    ref_row = np.zeros(len(REFERENCE_FIELDS))
-    ref_row[2] = -1.0
-    y0 = np.zeros(N_BODY_STATES)
-    xc0 = initial_controller_state(loop, y0, ref_row, _hover(model))
-    y_port, xc_port = _measured_port(), _controller_state_port(n)
-    items = [
+    signature = FunctionSignature(
+        "controller_inner",
+        "attitude and rate loops and the prioritised allocation: rotor-speed command",
+        gains.inner_rate,
         (
-            outer_fun,
-            FunctionSignature(
-                "controller_outer",
-                "position and velocity loops: new held acceleration set point (in xc)",
-                gains.outer_rate,
-                (y_port, xc_port, _reference_port(), _gains_port()),
-                (
-                    _controller_state_port(n, "xc_next", "controller state after the update"),
-                    Port("velocity_ref", 3, "velocity set point, NED (m/s)"),
-                    Port("acceleration_ref", 3, "acceleration set point, NED (m/s^2)"),
-                ),
-            ),
-            (y0, xc0, ref_row, gains.vector()),
+            _measured_port(),
+            _controller_state_port(n),
+            _gains_port(),
+            _rotor_port("health", n, "rotor effectiveness"),
         ),
         (
-            inner_fun,
-            FunctionSignature(
-                "controller_inner",
-                "attitude and rate loops and the prioritised allocation: rotor-speed command",
-                gains.inner_rate,
-                (y_port, xc_port, _gains_port(), _rotor_port("health", n, "rotor effectiveness")),
-                (
-                    _controller_state_port(n, "xc_next", "controller state after the update"),
-                    _rotor_port("omega_cmd", n, "rotor-speed command (rad/s), hold until next"),
-                    Port("saturated", 1, "1 when the allocation could not deliver the wrench"),
-                    Port(
-                        "internals",
-                        len(internal_entries),
-                        "attitude ref (rad), body-rate ref (rad/s), thrust ref (N), "
-                        "moment ref (N m), allocation scales (-)",
-                        internal_entries,
-                    ),
-                ),
+            _controller_state_port(n, "xc_next", "controller state after the update"),
+            _rotor_port("omega_cmd", n, "rotor-speed command (rad/s), hold until next"),
+            Port("saturated", 1, "1 when the allocation could not deliver the wrench"),
+            Port(
+                "internals",
+                len(internal_entries),
+                "attitude ref (rad), body-rate ref (rad/s), thrust ref (N), "
+                "moment ref (N m), allocation scales (-)",
+                internal_entries,
             ),
-            (y0, xc0, gains.vector(), np.ones(n)),
         ),
-    ]
-    if motors:
-        omega_cmd = ca.SX.sym("omega_cmd", n)
-        omega = ca.SX.sym("omega", n)
-        hold, slope, _ = loop.motor_inverse(omega_cmd, pc)
-        motor_p = g[GAIN_NAMES.index("motor_p")]
-        volts = speed_loop_voltage(omega_cmd, omega, motor_p, hold, slope, ctrl.v_max)
-        speed_fun = ca.Function(
-            "controller_speed_loop",
-            [omega_cmd, omega, g],
-            [volts],
-            ["omega_cmd", "omega", "gains"],
-            ["v"],
-            {"cse": True},
-        )
-        hover = _hover(model)
-        items.append(
-            (
-                speed_fun,
-                FunctionSignature(
-                    "controller_speed_loop",
-                    "rotor speed loop (ESC): voltage from the command and the measured speed",
-                    1 / dt,
-                    (
-                        _rotor_port("omega_cmd", n, "rotor-speed command (rad/s)"),
-                        _rotor_port("omega", n, "measured rotor speeds (rad/s)"),
-                        _gains_port(),
-                    ),
-                    (_rotor_port("v", n, "motor voltages (V), in [0, v_max]"),),
-                ),
-                (hover, 0.98 * hover, gains.vector()),
-            )
-        )
-    return items
+    )
+    return function, signature, example
+
+
+def _speed_loop_item(loop: ClosedLoop, gains: PidGains, g, pc, dt: float):
+    model, n = loop.model, loop.model.n_rotors
+    omega_cmd = ca.SX.sym("omega_cmd", n)
+    omega = ca.SX.sym("omega", n)
+    hold, slope, _ = loop.motor_inverse(omega_cmd, pc)
+    motor_p = g[GAIN_NAMES.index("motor_p")]
+    v_max = model.parameters.unpack(pc).v_max
+    volts = speed_loop_voltage(omega_cmd, omega, motor_p, hold, slope, v_max)
+    function = ca.Function(
+        "controller_speed_loop",
+        [omega_cmd, omega, g],
+        [volts],
+        ["omega_cmd", "omega", "gains"],
+        ["v"],
+        {"cse": True},
+    )
+    signature = FunctionSignature(
+        "controller_speed_loop",
+        "rotor speed loop (ESC): voltage from the command and the measured speed",
+        1 / dt,
+        (
+            _rotor_port("omega_cmd", n, "rotor-speed command (rad/s)"),
+            _rotor_port("omega", n, "measured rotor speeds (rad/s)"),
+            _gains_port(),
+        ),
+        (_rotor_port("v", n, "motor voltages (V), in [0, v_max]"),),
+    )
+    hover = _hover(model)
+    return function, signature, (hover, 0.98 * hover, gains.vector())
 
 
 def _hover(model: Model) -> np.ndarray:
