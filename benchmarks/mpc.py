@@ -25,7 +25,7 @@ if __package__ in (None, ""):  # run as a script: make ``benchmarks`` importable
 import rotoropt  # noqa: E402
 from benchmarks.report import Figure, summary  # noqa: E402
 
-_TARGETS = {"lmpc": (0.3e-3, 1e-3), "nmpc-rti": (2e-3, None)}
+_TARGETS = {"lmpc": (0.3e-3, 1e-3), "nmpc-rti": (0.4e-3, None), "nmpc-rti-previous": (None, None)}
 SECTION = "MPC"
 
 
@@ -78,6 +78,21 @@ def _controllers(model, compiled: bool | None):
         lambda: rotoropt.NonlinearMpc(model, compiled=compiled),
         True,
     )
+    # The baseline in the same run: the RTI before the Riccati answer and the closed-form
+    # inflow (the plant's 8 Newton steps in the prediction model, OSQP on every step).
+    yield (
+        "nmpc-rti-previous",
+        "nonlinear MPC RTI, 12 + 4 states, previous path (8 inflow steps, OSQP every step)",
+        lambda: rotoropt.NonlinearMpc(model, compiled=compiled, inflow_steps=8, riccati=False),
+        True,
+    )
+
+
+def _target(key: str, median: float | None, p99: float | None) -> str:
+    if median is None:
+        return "baseline"
+    text = f"median < {median * 1e3:g} ms" + (f", p99 < {p99 * 1e3:g} ms" if p99 else "")
+    return text + (", p99 < 3 x median" if key == "nmpc-rti" else "")
 
 
 def run(quick: bool = False) -> dict:
@@ -117,8 +132,7 @@ def run(quick: bool = False) -> dict:
                 "capped": stats.iteration_limited,
                 "rmse_mm": result.metrics().rmse * 1e3,
                 "build_s": built,
-                "target": f"median < {target_median * 1e3:g} ms"
-                + (f", p99 < {target_p99 * 1e3:g} ms" if target_p99 else ""),
+                "target": _target(key, target_median, target_p99),
             }
         )
         figures += [
@@ -143,6 +157,19 @@ def run(quick: bool = False) -> dict:
             f"{r['iterations']:g} | {r['failures']} | {r['capped']} | {r['rmse_mm']:.2f} | "
             f"{r['build_s']:.1f} | {r['target']} |"
         )
+    by_key = {r["controller"]: r for r in rows}
+    new = by_key.get("nonlinear MPC RTI, 12 + 4 states (default)")
+    old = [r for r in rows if "previous path" in r["controller"]]
+    if new and old:
+        lines += [
+            "",
+            f"NMPC RTI (default) against the previous path in this run: median "
+            f"{new['median_ms'] / old[0]['median_ms']:.3f} x, p99 "
+            f"{new['p99_ms'] / old[0]['p99_ms']:.3f} x; p99 / median "
+            f"{new['p99_ms'] / new['median_ms']:.2f}. "
+            "QP iterations 0: the step took the exact Riccati answer (no inequality row "
+            "active), OSQP otherwise.",
+        ]
     lines += [
         "",
         "`capped`: steps stopped by the QP's iteration budget (their iterate is applied; "

@@ -180,13 +180,15 @@ def test_inexact_steps_are_guarded(crazyflie):
 
 
 def test_guarded_steps_fly_a_small_budget(crazyflie):
-    """A budget of 8 ADMM iterations stops most QPs of a 2 m step (the old 2 ms wall-clock
-    cap left 5-6 under load). Guarded, the step settles within the tilt limit; applied as
+    """A budget of 8 ADMM iterations stops most QPs that OSQP solves on a 2 m step (the old
+    2 ms wall-clock cap left 5-6 under load; the steps with no active row take the exact
+    Riccati answer instead). Guarded, the step settles within the tilt limit; applied as
     full SQP steps the same flight diverged at 2.0 s (measured when this test was written)."""
     mpc = NonlinearMpc(crazyflie, config=MpcConfig(max_iter=8))
     result = _step_flight(crazyflie, mpc, 3.0)
     stats = mpc.statistics()
-    assert stats.guarded > stats.steps / 2 and stats.reinitialised == 0
+    assert stats.guarded > (stats.steps - mpc.unconstrained_steps) / 2
+    assert stats.reinitialised == 0
     assert result.metrics().settling_time < 2.0
     assert np.max(np.abs(result.state[:, 6:8])) < mpc.config.max_tilt + TILT_TOLERANCE
 
@@ -194,8 +196,9 @@ def test_guarded_steps_fly_a_small_budget(crazyflie):
 def test_a_rejected_matrix_update_reinitialises_the_plan(crazyflie):
     """A linearisation OSQP rejects (its KKT matrix not quasi-definite) is counted, the
     solver's last good matrices are restored and the plan re-initialised by a forward
-    simulation; the next step solves normally and nothing is printed."""
-    mpc = NonlinearMpc(crazyflie, compiled=False)
+    simulation; the next step solves normally and nothing is printed (OSQP on every step:
+    the Riccati answer does not use the poisoned blocks)."""
+    mpc = NonlinearMpc(crazyflie, compiled=False, riccati=False)
     rows = np.zeros((21, 11))
     rows[:, 2] = -1.0
     mpc.solve(_state(), rows)

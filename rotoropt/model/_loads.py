@@ -43,7 +43,7 @@ def rotor_terms(model: Model, state, speed, wind, params: ModelParameters):
         flow = [0, 0, 0]
         if i in model.momentum_rotors:
             fields = (getattr(params, f)[i] for f in _MOMENTUM_FIELDS)
-            torque, *flow = momentum_torque(*fields, speed[i], local_air)
+            torque, *flow = momentum_torque(*fields, speed[i], local_air, model.inflow_steps)
         inflow.append(ca.vertcat(*flow))
         rotor_force = ca.vertcat(0, 0, -thrust) + rotor_drag(local_air, speed[i], params.rotor_drag)
         force = force + rotor_force

@@ -17,6 +17,7 @@ import numpy as np
 from rotoropt._util.memo import derived
 from rotoropt.model._loads import body_derivative, rotor_terms
 from rotoropt.model._parameters import ModelParameters, ParameterLayout, parameter_layout
+from rotoropt.physics._inflow import NEWTON_STEPS
 from rotoropt.physics._motor import (
     motor_current,
     motor_speed_derivative,
@@ -55,6 +56,11 @@ class Model:
         ``-sum_i spin_i J_i Omega_dot_i b3`` to the rotors' acceleration
         (CONVENTIONS.md, "Rotor inertia"). ``False`` gives the plain rigid body of the
         seed article (the peer simulators' equations).
+    inflow_steps : int
+        Newton steps on Glauert's inflow equation of momentum-theory rotors
+        (:data:`rotoropt.physics._inflow.NEWTON_STEPS`, converged everywhere, by default). 0 keeps
+        only its closed-form start, exact in hover and axial climb (the nonlinear MPC's
+        prediction model; its accuracy is in :mod:`rotoropt.mpc._nmpc_model`).
 
     Notes
     -----
@@ -90,9 +96,19 @@ class Model:
         Per rotor ``v_i``, ``v_h``, ``v_perp`` (m/s, :mod:`rotoropt.physics._inflow`); 0 without it.
     """
 
-    def __init__(self, vehicle: Vehicle | str | Path, *, rotor_inertia: bool = True) -> None:
+    def __init__(
+        self,
+        vehicle: Vehicle | str | Path,
+        *,
+        rotor_inertia: bool = True,
+        inflow_steps: int = NEWTON_STEPS,
+    ) -> None:
         if not isinstance(rotor_inertia, bool):
             raise TypeError(f"rotor_inertia = {rotor_inertia!r}: must be True or False")
+        if not (isinstance(inflow_steps, int) and not isinstance(inflow_steps, bool)
+                and inflow_steps >= 0):  # fmt: skip
+            raise ValueError(f"inflow_steps = {inflow_steps!r}: must be an integer >= 0")
+        self.inflow_steps = inflow_steps
         if not isinstance(vehicle, Vehicle):  # a preset name or a vehicle file path
             from rotoropt.model._resolve import as_vehicle
 

@@ -29,9 +29,8 @@ import numpy as np
 from rotoropt.analysis._linearise import linearize
 from rotoropt.analysis._trim import Trim
 from rotoropt.model._model import Model
-from rotoropt.pid._gains import default_gains
 
-__all__ = ["ActuatorLag", "actuator_lag"]
+__all__ = ["ActuatorLag", "actuator_lag", "speed_loop_gain"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -39,7 +38,7 @@ class ActuatorLag:
     """The closed speed loop at hover, in relative speed-squared deviations (per rotor)."""
 
     gain: float
-    """Speed-loop gain ``K`` (``motor_p`` of the PID gains), dimensionless."""
+    """Speed-loop gain ``K`` (the speed loop's, ``motor_p`` of the PID gains), dimensionless."""
     motor_time_constant: np.ndarray
     """Open-loop motor time constants ``tau`` (n,) s, from the voltage linearisation."""
     time_constant: np.ndarray
@@ -71,6 +70,19 @@ class ActuatorLag:
         return self.command_slope, self.speed_slope, low, high
 
 
+def speed_loop_gain(motor_time_constant: np.ndarray, dt: float) -> float:
+    """The speed loop's gain ``K`` that :func:`rotoropt.fly` uses without gains.
+
+    ``K = clip(tau / (5 dt) - 1, 0, 10)``, ``tau`` the slowest motor's open-loop time
+    constant at hover (s) and ``dt`` the physics step (s): the closed loop
+    ``tau / (1 + K)`` stays five physics steps slow. This is the rule of the PID's default
+    gains (``motor_p``); the MPC keeps its own copy so that it does not depend on the PID,
+    and ``tests/test_mpc_gain_source.py`` checks that both give the same gain.
+    """
+    tau = float(np.max(motor_time_constant))
+    return float(np.clip(tau / (5 * dt) - 1, 0.0, 10.0))
+
+
 def actuator_lag(
     model: Model, trim: Trim, *, gain: float | None = None, dt: float = 1e-3
 ) -> ActuatorLag:
@@ -82,14 +94,12 @@ def actuator_lag(
     trim : Trim
         The hover operating point (:func:`rotoropt.trim`).
     gain : float, optional
-        Speed-loop gain ``K``; ``default_gains(model, dt=dt)["motor_p"]`` (what
-        :func:`rotoropt.fly` uses without gains) when omitted.
+        Speed-loop gain ``K``; :func:`speed_loop_gain` (what :func:`rotoropt.fly` uses
+        without gains) when omitted.
     dt : float, s
         Physics step the default gain is derived for.
     """
-    if gain is None:
-        gain = float(default_gains(model, dt=dt)["motor_p"])
-    if not (math.isfinite(gain) and gain >= 0):
+    if gain is not None and not (math.isfinite(gain) and gain >= 0):
         raise ValueError(f"speed-loop gain = {gain!r}: must be finite and >= 0")
     n = model.n_rotors
     motors = linearize(model, trim, inputs="voltage")
@@ -98,6 +108,8 @@ def actuator_lag(
     if not np.all(poles < 0):
         raise ValueError(f"{model.vehicle.name}: motor poles {poles} are not all stable")
     tau = -1.0 / poles
+    if gain is None:
+        gain = speed_loop_gain(tau, dt)
     # Loop voltage as in fly: v = v_hold(Oc) + K slope(Oc) (Oc - Omega), from the model's
     # hold voltage at zero airspeed (the same as fly's speed loop).
     sym = ca.SX if model.symbol is ca.SX else ca.MX

@@ -123,8 +123,8 @@ class MpcConfig:
     """Model ``fly``'s closed speed loop (rotor states, lag, voltage rows; see
     :mod:`rotoropt.mpc._actuator`); ``False`` assumes the rotors follow at once."""
     speed_loop_gain: float | None = None
-    """The speed loop's ``motor_p``; ``None``: ``default_gains(model)["motor_p"]``, what
-    ``fly`` uses without gains."""
+    """The speed loop's gain (``motor_p``); ``None``: what ``fly`` uses without gains
+    (:func:`~rotoropt.mpc._actuator.speed_loop_gain`, the rule of ``default_gains``)."""
 
     def __post_init__(self) -> None:
         if not (isinstance(self.horizon, int) and self.horizon >= 1):

@@ -1,17 +1,38 @@
-"""The nonlinear MPC's prediction model: the lagged-rotor step, state error, soft rows."""
+"""The nonlinear MPC's prediction model: the lagged-rotor step, state error, soft rows.
+
+The prediction model is the plant's :class:`~rotoropt.Model` with one documented
+simplification (:func:`prediction_model`): momentum-theory rotors solve Glauert's inflow
+equation by its closed-form start only (:data:`PREDICTION_INFLOW_STEPS` Newton steps instead
+of the plant's :data:`rotoropt.physics._inflow.NEWTON_STEPS`). The inflow enters only the rotor
+torque, so thrust, drag, inertia and the rotor lag are the plant's, and the hover trim and
+linearisation are the same. The start is exact in hover and axial climb, within 0.01
+``v_h`` (the hover induced velocity, 4.3 m/s on the Crazyflie) in axial descent down to
+0.79 ``v_h``, and low by up to 0.02 ``v_h`` at in-plane speeds of 0.3 ``v_h`` and 0.08 ``v_h``
+near ``v_h``. On the torque that is within 0.5 % of the hover torque on the Crazyflie and
+2.5 % on the hummingbird for climbs, descents to 3 m/s (the MPC's soft limit) and forward
+flight to 10 m/s, where the quadratic torque ``k_torque Omega^2`` would be 4 and 21 % off
+(``tests/test_nmpc_model.py``). It stops holding in fast axial descent, where the plant's
+empirical closure of the vortex-ring state takes over: 0.05 ``v_h`` off at a descent of 1.2
+``v_h``, and beyond 1.8 ``v_h`` (into the windmill-brake state) the start stays on the
+climb branch, 2 ``v_h`` off at 2.2 ``v_h`` and 3 ``v_h`` at 3 ``v_h``. The eight Newton
+steps made the stage Jacobians eight times dearer (``docs/mpc.md``, "Solve times").
+"""
 
 from __future__ import annotations
 
 import casadi as ca
 
 from rotoropt.model._integrators import RK4, explicit_rk_step
+from rotoropt.model._model import Model
 from rotoropt.mpc._config import wrap_expr
 from rotoropt.physics._frames import rot_z, rotation_inertial_from_body
 
 __all__ = [
     "FLOOR",
     "LAG_SUBSTEPS",
+    "PREDICTION_INFLOW_STEPS",
     "lag_step",
+    "prediction_model",
     "reference_function",
     "soft_quantities",
     "state_error",
@@ -23,6 +44,20 @@ FLOOR = 1e-4
 # e^-3 within a step (Crazyflie), and RK4's quadrature of that transient is 2 % off with
 # one substep, 0.2 % with two.
 LAG_SUBSTEPS = 2
+PREDICTION_INFLOW_STEPS = 0
+"""Newton steps on Glauert's equation in the prediction model (module notes)."""
+
+
+def prediction_model(model: Model, steps: int = PREDICTION_INFLOW_STEPS) -> Model:
+    """The NMPC's prediction model of the plant ``model``: the same vehicle with ``steps``
+    inflow Newton steps (``model`` itself when no rotor follows momentum theory or it
+    already uses that many); built once per model."""
+    if not model.momentum_rotors or model.inflow_steps == steps:
+        return model
+    return model.derived(
+        f"nmpc prediction model, {steps} inflow steps",
+        lambda: Model(model.vehicle, rotor_inertia=model.rotor_inertia, inflow_steps=steps),
+    )
 
 
 def lag_step(model, hover, dt: float, sym) -> ca.Function:

@@ -1,6 +1,8 @@
 """Nonlinear MPC on the full model: multiple shooting, real-time iteration or ipopt.
 
-Prediction model: one RK4 step of :attr:`Model.dynamics` per control step, driven
+Prediction model: one RK4 step of :attr:`Model.dynamics` (of
+:func:`~rotoropt.mpc._nmpc_model.prediction_model`: the plant's model with the closed-form
+inflow) per control step, driven
 (with ``actuator_lag``, the default) by the rotor states ``s`` of ``fly``'s speed
 loop, a first-order lag of the commands ``s_c`` solved exactly within the step
 (:mod:`rotoropt.mpc._nmpc_model`), plus a constant acceleration disturbance ``d`` on the
@@ -8,8 +10,9 @@ velocity and rate rows, estimated online from the one-step prediction error.
 
 Variables ``w = (x_0..x_N, s_c,0..s_c,N-1, sigma_1..sigma_N)``, positions relative to
 the vehicle, yaw unwrapped near the current yaw. Cost: a least-squares residual (the
-state error in the reference's heading frame weighted by ``Q`` and, at the end, by
-the LMPC's Riccati matrix; input errors by ``R``; relative slacks by ``rho_2``) plus
+state error in the reference's heading frame weighted by ``Q`` and, at the end, by the
+hover LQR's Riccati matrix, as in the LMPC; input errors by ``R``; relative slacks by
+``rho_2``) plus
 the L1 slack term ``rho_1 sum sigma``. Constraints: ``x_0`` measured, ``x_{k+1} =
 F(x_k, s_c,k, d)``, the rotor box, ``|c(x_k)| <= limit (1 + sigma_k)``, ``sigma >= 0``
 and the speed loop's voltage rows (as in :class:`LinearMpc`).
@@ -35,16 +38,19 @@ from rotoropt.model._model import Model
 from rotoropt.model._resolve import as_model
 from rotoropt.mpc._config import (
     DISTURBANCE_ROWS,
+    HoverModel,
     MpcConfig,
     MpcStatistics,
     ReferencePreview,
     statistics,
 )
 from rotoropt.mpc._health import health_plan
-from rotoropt.mpc._linear import LinearMpc
+from rotoropt.mpc._hover import input_box, measured_rotor_states, terminal_weight
 from rotoropt.mpc._nmpc_model import (
     FLOOR,
+    PREDICTION_INFLOW_STEPS,
     lag_step,
+    prediction_model,
     reference_function,
     soft_quantities,
     state_error,
@@ -78,6 +84,13 @@ class NonlinearMpc:
         present, ``True`` to require one, ``False`` for CasADi's SX virtual machine.
     qp_rho : float
         OSQP's ADMM penalty for the (scaled) RTI QP [1.0], in place of ``config.rho``.
+    riccati : bool
+        RTI: take the QP's exact answer from a Riccati recursion whenever no inequality
+        row is active, OSQP only when one is (:mod:`rotoropt.mpc._riccati`) [True];
+        ``False``: OSQP on every step.
+    inflow_steps : int
+        Newton steps on Glauert's inflow equation in the prediction model [0: its
+        closed-form start, see :mod:`rotoropt.mpc._nmpc_model`]; 8 is the plant's model.
 
     Notes
     -----
@@ -96,18 +109,28 @@ class NonlinearMpc:
         scaling: int = 4,
         compiled: bool | None = None,
         qp_rho: float = 1.0,
+        riccati: bool = True,
+        inflow_steps: int = PREDICTION_INFLOW_STEPS,
     ) -> None:
         if solver not in ("rti", "ipopt"):
             raise ValueError(f"solver = {solver!r}: choose 'rti' or 'ipopt'")
+        if not isinstance(riccati, bool):
+            raise TypeError(f"riccati = {riccati!r}: must be True or False")
+        if not (isinstance(inflow_steps, int) and inflow_steps >= 0):
+            raise ValueError(f"inflow_steps = {inflow_steps!r}: must be an integer >= 0")
+        self._riccati, self._inflow_steps = riccati, inflow_steps
         model = as_model(vehicle_or_model, name="vehicle_or_model")
         self.model, self.solver = model, solver
         self.config = config = config or MpcConfig()
-        # The linear MPC supplies the hover model, the Riccati terminal weight and the box.
-        self.linear = LinearMpc(model, config=config)
-        self.hover = self.linear.hover
+        # The hover model (as the linear MPC's) gives the references, the rotor lag, the
+        # LQR terminal weight and the input box.
+        self.hover = HoverModel(
+            model, config.dt, lag=config.actuator_lag, speed_loop_gain=config.speed_loop_gain
+        )
+        self.terminal = terminal_weight(self.hover, config)
         self.preview = ReferencePreview(config.horizon, config.dt, reference)
         self.n_rotors, self.n_states = model.n_rotors, self.hover.n_states
-        self._s_low, self._s_high = self.hover.input_bounds(config.omega_min)
+        self._s_low, self._s_high = input_box(self.hover, config.omega_min)
         self._alpha = (
             0.0
             if config.disturbance_time_constant is None
@@ -125,15 +148,16 @@ class NonlinearMpc:
     def _build(self) -> None:
         cfg, hover, n, horizon = self.config, self.hover, self.n_rotors, self.config.horizon
         nx = self.n_states
-        sym = ca.SX if self.model.symbol is ca.SX else ca.MX
+        predictor = self.prediction_model = prediction_model(self.model, self._inflow_steps)
+        sym = ca.SX if predictor.symbol is ca.SX else ca.MX
         x, s, d = sym.sym("x", 12), sym.sym("s", n), sym.sym("d", 6)
         if hover.lag is None:
             omega = hover.omega_hover * ca.sqrt(ca.fmax(1 + s, FLOOR))
-            xdot = self.model.dynamics(x, omega) + ca.DM(hover.inject) @ d
+            xdot = predictor.dynamics(x, omega) + ca.DM(hover.inject) @ d
             f = ca.Function("nmpc_f", [x, s, d], [xdot], ["x", "s", "d"], ["xdot"])
             self.step = explicit_rk_step(f, cfg.dt, RK4)
         else:
-            self.step = lag_step(self.model, hover, cfg.dt, sym)
+            self.step = lag_step(predictor, hover, cfg.dt, sym)
         self._predict = BufferedFunction(self.step)
         e_rows = list(DISTURBANCE_ROWS)
         self._observer = np.linalg.pinv(hover.e[e_rows])
@@ -219,15 +243,16 @@ class NonlinearMpc:
             slack_linear=cfg.weights.slack_linear,
             voltage=lag.voltage_rows() if lag is not None else None,
             compiled=self._compiled,
+            riccati=self._riccati,
         )
 
     def _weights(self) -> tuple[np.ndarray, np.ndarray]:
         """Square roots of the stage weight (on the 12 errors; none on the rotor states)
-        and of the LMPC's Riccati terminal weight, both (nx, nx)."""
+        and of the hover LQR's Riccati terminal weight (the LMPC's), both (nx, nx)."""
         q = np.zeros((self.n_states, self.n_states))
         q[:12, :12] = np.sqrt(self.config.weights.state_matrix())
         # Symmetric square root: P is singular along rotor states with no effect (n > 4).
-        values, vectors = np.linalg.eigh(self.linear.terminal)
+        values, vectors = np.linalg.eigh(self.terminal)
         return q, np.sqrt(np.maximum(values, 0.0))[:, None] * vectors.T
 
     def _build_ipopt(self) -> None:
@@ -261,6 +286,8 @@ class NonlinearMpc:
         self._time_limited = 0
         self._guarded = 0
         self._reinitialised = 0
+        self.unconstrained_steps = 0
+        """RTI steps since :meth:`reset` that took the Riccati answer (no OSQP solve)."""
         if self.solver == "rti":
             self._qp.reset()
         self.set_rotor_health(np.ones(self.n_rotors))
@@ -288,10 +315,11 @@ class NonlinearMpc:
 
     def parameters(self, state: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """The NLP parameter vector for ``state`` ((12,) or (12 + n,), see
-        :meth:`LinearMpc.rotor_states`) and reference rows (N + 1, 11)."""
-        s_meas = self.linear.rotor_states(state, previous=self._applied)
+        :func:`~rotoropt.mpc._hover.measured_rotor_states`) and reference rows (N + 1, 11)."""
         # A failed rotor's state is pinned like its input: it gives no thrust, whatever it spins.
-        s_meas = np.minimum(np.maximum(s_meas, self.health.low), self.health.high)
+        s_meas = measured_rotor_states(
+            self.hover, state, self._applied, self.health.low, self.health.high
+        )
         x0, x_ref, s_ref = self._references(state[:12], s_meas, rows.ravel(), self.disturbance)
         return np.concatenate([x0, self.disturbance, x_ref, s_ref])
 
@@ -324,22 +352,17 @@ class NonlinearMpc:
         x0 = params[:nx]
         if self._guess is None:
             return np.concatenate([np.tile(x0, horizon + 1), np.zeros(n_s + n_soft)])
-        w = self._guess
-        states = w[:n_x].reshape(horizon + 1, nx).copy()
+        w, out = self._guess, np.empty_like(self._guess)
+        old = w[:n_x].reshape(horizon + 1, nx)
+        states = out[:n_x].reshape(horizon + 1, nx)
+        states[:-1], states[-1] = old[1:], old[-1]
         states[:, 0:3] -= state[0:3] - self._previous[2]
         # Keep the guessed yaw continuous with the measured one.
-        states[:, 8] -= 2 * np.pi * np.round((states[1, 8] - x0[8]) / (2 * np.pi))
-        states = np.vstack([states[1:], states[-1:]])
-        inputs = w[n_x : n_x + n_s].reshape(horizon, n)
-        slack = w[n_x + n_s :]
-        return np.concatenate(
-            [
-                states.ravel(),
-                np.vstack([inputs[1:], inputs[-1:]]).ravel(),
-                slack[1:],
-                slack[-1:],
-            ]
-        )
+        states[:, 8] -= 2 * np.pi * np.round((old[1, 8] - x0[8]) / (2 * np.pi))
+        end_s, end = n_x + n_s, n_x + n_s + n_soft
+        out[n_x : end_s - n], out[end_s - n : end_s] = w[n_x + n : end_s], w[end_s - n : end_s]
+        out[end_s : end - 1], out[end - 1] = w[end_s + 1 : end], w[end - 1]
+        return out
 
     def _sqp_step(self, w: np.ndarray, state: np.ndarray, params: np.ndarray):
         """One guarded Gauss-Newton SQP step from ``w``: ``(w', solved, QP iterations)``."""
@@ -351,6 +374,7 @@ class NonlinearMpc:
         self._time_limited += step.time_limited
         self._guarded += step.guarded
         self._reinitialised += not step.solved
+        self.unconstrained_steps += step.unconstrained
         return step.w, step.solved, step.iterations
 
     def _solve_ipopt(self, guess: np.ndarray, params: np.ndarray):

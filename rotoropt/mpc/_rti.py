@@ -35,6 +35,7 @@ import scipy.sparse as sp
 from rotoropt._util.codegen import compiled_or_vm
 from rotoropt._util.fast_call import BufferedFunction
 from rotoropt.mpc._osqp_call import report, solver_output_to_log, update_failed
+from rotoropt.mpc._riccati import UnconstrainedStep, riccati_function
 
 __all__ = ["ShootingQp", "SqpStep"]
 # OSQP reads bounds at or beyond this value as infinite (OSQP_INFTY).
@@ -68,6 +69,8 @@ class SqpStep:
     iteration_limited: bool
     time_limited: bool
     iterations: int
+    unconstrained: bool = False
+    """The exact Riccati answer with no inequality row active (no OSQP solve)."""
 
 
 class ShootingQp:
@@ -96,11 +99,15 @@ class ShootingQp:
     compiled : bool, optional
         Compile the stage Jacobians to C (cached on disk): ``None`` when a compiler is
         there, ``True`` to require it, ``False`` for CasADi's SX virtual machine.
+    riccati : bool
+        Try the QP's exact answer without its inequality rows first
+        (:mod:`rotoropt.mpc._riccati`) and solve with OSQP only when a row would not
+        hold; ``False``: OSQP on every step.
     """
 
     def __init__(self, step, error, soft, weights, input_weight, slack_weight, box, limits,
                  settings, *, slack_linear: float = 0.0, voltage=None,
-                 compiled: bool | None = None) -> None:  # fmt: skip
+                 compiled: bool | None = None, riccati: bool = True) -> None:  # fmt: skip
         horizon, n_e, _ = weights.shape
         n_x, n = step.size1_in(0), step.size1_in(1)
         n_d = step.size1_in(2)
@@ -132,6 +139,12 @@ class ShootingQp:
             [jx_, js_, ca.densify(defect), hx_, ca.densify(j_e.T @ residual), ca.densify(c), cx_],
         )
         mapped = stage.map("shooting_stages", "serial", horizon, [4], [])
+        self._unconstrained = None
+        if riccati:
+            linear = None if voltage is None else voltage[:2]
+            fast = riccati_function(mapped, horizon, n_x, n, n_e, input_weight, linear)
+            fast = compiled_or_vm(fast, compiled)[0]
+            self._unconstrained = UnconstrainedStep(fast)
         mapped, self.compiled = compiled_or_vm(mapped, compiled)
         self._stages = BufferedFunction(mapped)
         # x_1..x_N from x_0 and the inputs (the disturbance repeated per step).
@@ -150,6 +163,7 @@ class ShootingQp:
             self._voltage = (a_c, a_s, *self._volt_limits)
         self._build_patterns()
         self._setup(settings)
+        self.set_box(*box, np.zeros(n, dtype=bool))
 
     # --------------------------------------------------------------- layout
     def _build_patterns(self) -> None:
@@ -231,6 +245,8 @@ class ShootingQp:
     def set_weights(self, weights: np.ndarray) -> None:
         """The square roots ``W_k`` (N, n_e, n_e) of the state weights, from now on."""
         self._stages.args[5][:] = np.concatenate([wk.ravel(order="F") for wk in weights])
+        if self._unconstrained is not None:
+            self._unconstrained.set_weights(self._stages.args[5])
 
     def set_box(self, low: np.ndarray, high: np.ndarray, released: np.ndarray) -> None:
         """Input box (n,) per step, and the rotors (n,) bool whose voltage rows are
@@ -244,6 +260,9 @@ class ShootingQp:
                 np.where(free, -_INFINITY, v_low),
                 np.where(free, _INFINITY, v_high),
             )
+        if self._unconstrained is not None:
+            volts = None if self._voltage is None else self._voltage[2:]
+            self._unconstrained.set_limits(self._box, volts)
 
     def reset(self) -> None:
         """A new OSQP solver (about 1 ms) and a cold warm start. OSQP's scaling carries
@@ -287,6 +306,12 @@ class ShootingQp:
         """
         n_xs, n_s, n_sig = self.sizes
         n_x, n_eq, n, horizon = self.n_x, self.n_eq, self.n, self.horizon
+        if self._unconstrained is not None:
+            found = self._unconstrained.try_step(w, x0, ref.ravel(), s_ref.ravel(), d)
+            if found is not None:
+                # The next OSQP solve starts from this step (its duals from scratch).
+                self._warm = (found[1], self._y0)
+                return SqpStep(found[0], True, False, False, False, 0, unconstrained=True)
         jx, js, dfc, hx, gx, c, cx = self._stages(
             w[: n_xs - n_x], w[n_xs : n_xs + n_s], w[n_x:n_xs], ref.ravel(), d
         )

@@ -114,7 +114,9 @@ def induced_ratio(mu_squared, eta, steps: int = NEWTON_STEPS):
     return w - eta
 
 
-def momentum_torque(k_torque, k_thrust, diameter, air_density, speed, air_velocity):
+def momentum_torque(
+    k_torque, k_thrust, diameter, air_density, speed, air_velocity, steps: int = NEWTON_STEPS
+):
     """Rotor drag moment with momentum-theory inflow, and the inflow itself.
 
     Parameters
@@ -125,6 +127,8 @@ def momentum_torque(k_torque, k_thrust, diameter, air_density, speed, air_veloci
     speed : scalar, rad/s
     air_velocity : (3,) expression, m/s
         Velocity of the rotor hub relative to the air, body axes (FRD; thrust along -b3).
+    steps : int
+        Newton steps of :func:`induced_ratio`.
 
     Returns
     -------
@@ -137,6 +141,6 @@ def momentum_torque(k_torque, k_thrust, diameter, air_density, speed, air_veloci
     # The hub moving along -b3 (climbing) means air flowing through the disc along +b3.
     axial = -air_velocity[2]
     in_plane_squared = air_velocity[0] ** 2 + air_velocity[1] ** 2
-    induced = hover * induced_ratio(in_plane_squared / hover**2, axial / hover)
+    induced = hover * induced_ratio(in_plane_squared / hover**2, axial / hover, steps)
     torque = k_torque * speed**2 + k_thrust * speed * (induced + axial - hover)
     return torque, induced, hover, axial
