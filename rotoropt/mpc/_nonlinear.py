@@ -46,6 +46,7 @@ from rotoropt.mpc._config import (
 )
 from rotoropt.mpc._health import health_plan
 from rotoropt.mpc._hover import input_box, measured_rotor_states, terminal_weight
+from rotoropt.mpc._nmpc_ipopt import IpoptReference
 from rotoropt.mpc._nmpc_model import (
     FLOOR,
     PREDICTION_INFLOW_STEPS,
@@ -195,11 +196,9 @@ class NonlinearMpc:
         residual = ca.vertcat(*residuals)
         equality, soft_rows = ca.vertcat(*defects), ca.vertcat(*soft)
         self._sizes = (n_x, n_s, n_soft, equality.numel(), soft_rows.numel())
-        self._w_sym, self._p_sym = w, params
-        self._residual, self._equality, self._soft_rows = residual, equality, soft_rows
-        self._objective = 0.5 * ca.sumsqr(residual) + cfg.weights.slack_linear * ca.sum1(slack)
+        objective = 0.5 * ca.sumsqr(residual) + cfg.weights.slack_linear * ca.sum1(slack)
         if self.solver == "ipopt":
-            self._build_ipopt()
+            self._ipopt = IpoptReference(w, params, objective, equality, soft_rows, self._sizes)
         else:
             self._build_rti()
         self._references = BufferedFunction(
@@ -254,16 +253,6 @@ class NonlinearMpc:
         # Symmetric square root: P is singular along rotor states with no effect (n > 4).
         values, vectors = np.linalg.eigh(self.terminal)
         return q, np.sqrt(np.maximum(values, 0.0))[:, None] * vectors.T
-
-    def _build_ipopt(self) -> None:
-        nlp = {
-            "x": self._w_sym,
-            "p": self._p_sym,
-            "f": self._objective,
-            "g": ca.vertcat(self._equality, self._soft_rows),
-        }
-        options = {"ipopt.print_level": 0, "print_time": False, "ipopt.tol": 1e-10}
-        self._nlp = ca.nlpsol("nmpc_ipopt", "ipopt", nlp, options)
 
     def set_reference(self, reference) -> None:
         """Preview ``reference`` (``sample(time)``) over the horizon from now on."""
@@ -328,7 +317,9 @@ class NonlinearMpc:
         params = self.parameters(state, rows)
         guess = self._shifted_guess(state, params)
         if self.solver == "ipopt":
-            w, ok, count = self._solve_ipopt(guess, params)
+            w, ok, count = self._ipopt.solve(
+                guess, params, self.health, self.config, self.hover.lag
+            )
         else:
             w, ok, count = guess, True, 0
             for _ in range(iterations):
@@ -376,32 +367,6 @@ class NonlinearMpc:
         self._reinitialised += not step.solved
         self.unconstrained_steps += step.unconstrained
         return step.w, step.solved, step.iterations
-
-    def _solve_ipopt(self, guess: np.ndarray, params: np.ndarray):
-        n_x, n_s, _, n_eq, _ = self._sizes
-        horizon = self.config.horizon
-        low, high = np.full(guess.size, -np.inf), np.full(guess.size, np.inf)
-        low[n_x : n_x + n_s] = np.tile(self.health.low, horizon)
-        high[n_x : n_x + n_s] = np.tile(self.health.high, horizon)
-        low[n_x + n_s :] = 0.0
-        # Soft rows per step: c / limit - sigma <= 1 and c / limit + sigma >= -1; then the
-        # voltage rows.
-        n_c, inf = len(self.config.soft_limits()), np.inf
-        soft_low = np.tile(np.concatenate([np.full(n_c, -inf), -np.ones(n_c)]), horizon)
-        soft_high = np.tile(np.concatenate([np.ones(n_c), np.full(n_c, inf)]), horizon)
-        if self.hover.lag is not None:
-            _, _, v_low, v_high = self.hover.lag.voltage_rows()
-            v_low = np.where(self.health.failed, -inf, v_low)
-            v_high = np.where(self.health.failed, inf, v_high)
-            soft_low = np.concatenate([soft_low, np.tile(v_low, horizon)])
-            soft_high = np.concatenate([soft_high, np.tile(v_high, horizon)])
-        g_low = np.concatenate([np.zeros(n_eq), soft_low])
-        g_high = np.concatenate([np.zeros(n_eq), soft_high])
-        result = self._nlp(x0=guess, p=params, lbx=low, ubx=high, lbg=g_low, ubg=g_high)
-        stats = self._nlp.stats()
-        ok = bool(stats["success"])
-        w = np.asarray(result["x"], dtype=float).ravel()
-        return (w if ok else guess), ok, int(stats.get("iter_count", 0))
 
     def plan(self) -> tuple[np.ndarray, np.ndarray]:
         """The last solution: states (N + 1, 12 or 12 + n), positions relative to the

@@ -69,8 +69,7 @@ class SqpStep:
     iteration_limited: bool
     time_limited: bool
     iterations: int
-    unconstrained: bool = False
-    """The exact Riccati answer with no inequality row active (no OSQP solve)."""
+    unconstrained: bool = False  # the Riccati answer, no row active (no OSQP solve)
 
 
 class ShootingQp:
@@ -100,9 +99,8 @@ class ShootingQp:
         Compile the stage Jacobians to C (cached on disk): ``None`` when a compiler is
         there, ``True`` to require it, ``False`` for CasADi's SX virtual machine.
     riccati : bool
-        Try the QP's exact answer without its inequality rows first
-        (:mod:`rotoropt.mpc._riccati`) and solve with OSQP only when a row would not
-        hold; ``False``: OSQP on every step.
+        Try the exact answer without the inequality rows first (:mod:`rotoropt.mpc._riccati`),
+        OSQP only when a row would not hold; ``False``: OSQP on every step.
     """
 
     def __init__(self, step, error, soft, weights, input_weight, slack_weight, box, limits,
@@ -143,8 +141,7 @@ class ShootingQp:
         if riccati:
             linear = None if voltage is None else voltage[:2]
             fast = riccati_function(mapped, horizon, n_x, n, n_e, input_weight, linear)
-            fast = compiled_or_vm(fast, compiled)[0]
-            self._unconstrained = UnconstrainedStep(fast)
+            self._unconstrained = UnconstrainedStep(compiled_or_vm(fast, compiled)[0])
         mapped, self.compiled = compiled_or_vm(mapped, compiled)
         self._stages = BufferedFunction(mapped)
         # x_1..x_N from x_0 and the inputs (the disturbance repeated per step).
