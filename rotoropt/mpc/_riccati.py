@@ -21,6 +21,8 @@ row does not hold, the caller solves the full QP.
 
 from __future__ import annotations
 
+import math
+
 import casadi as ca
 import numpy as np
 
@@ -89,13 +91,13 @@ def riccati_function(stages: ca.Function, horizon: int, n_x: int, n: int, n_e: i
     Returns
     -------
     casadi.Function
-        ``(w, x0, ref, s_ref, d, W, low, high, v_low, v_high) -> (dw, margin)``: the step
+        ``(w, x0, ref, s_ref, d, W, low, high, v_low, v_high) -> (dw, margin, total)``: the step
         ``dw`` of the iterate (states, inputs, and the slacks to zero) and the smallest
         margin of the QP's inequality rows at ``w + dw``: the soft rows with zero slack
         (``1 - |c_k + C_k dx_{k+1}|``, the quantities relative to their limits), the
         input box ``[low, high]`` and the voltage range ``[v_low, v_high]`` (each (N n,);
-        empty without ``voltage``). ``margin >= 0``: every row holds. NaN when a step
-        entry is not finite.
+        empty without ``voltage``). ``margin >= 0``: every row holds. ``total``, the sum
+        of ``dw``, is finite only when every entry is.
     """
     n_xs, n_s = n_x * (horizon + 1), n * horizon
     sym = ca.MX.sym
@@ -153,15 +155,14 @@ def riccati_function(stages: ca.Function, horizon: int, n_x: int, n: int, n_e: i
         volts = ca.vec(a_c * (inputs + ds) + a_s * rotors)
         margins += [volts - v_low, v_high - volts]
     dw = ca.vertcat(ca.vec(dx), ca.vec(ds), -w[n_xs + n_s :])
-    # fmin drops NaN operands (C's fmin): the 0 * sum term makes the margin NaN, so that
-    # it fails the caller's check, whenever any entry of the step is not finite.
-    margin = ca.mmin(ca.vertcat(*margins)) + 0 * ca.sum1(dw)
+    # fmin drops NaN operands (C's fmin), so the margin cannot flag a non-finite step: the
+    # sum of the step does (NaN or infinite as soon as one entry is).
     return ca.Function(
         "shooting_riccati",
         [w, x0, ref, s_ref, d, weights, low, high, v_low, v_high],
-        [dw, margin],
+        [dw, ca.mmin(ca.vertcat(*margins)), ca.sum1(dw)],
         ["w", "x0", "ref", "s_ref", "d", "W", "low", "high", "v_low", "v_high"],
-        ["dw", "margin"],
+        ["dw", "margin", "total"],
     )
 
 
@@ -189,7 +190,7 @@ class UnconstrainedStep:
 
     def try_step(self, w, x0, ref, s_ref, d) -> tuple[np.ndarray, np.ndarray] | None:
         """``(w_new, dw)`` if the unconstrained answer satisfies every row, else ``None``."""
-        dw, margin = self._function(w, x0, ref, s_ref, d)
-        if not margin[0] >= 0.0:  # also for NaN
+        dw, margin, total = self._function(w, x0, ref, s_ref, d)
+        if not (margin[0] >= 0.0 and math.isfinite(total[0])):
             return None
         return w + dw, dw.copy()
