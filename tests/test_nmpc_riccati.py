@@ -75,3 +75,14 @@ def test_rotor_box_sends_the_step_to_osqp(crazyflie):
     assert mpc.unconstrained_steps == 0
     _, inputs = mpc.plan()
     assert np.all(inputs <= mpc.health.high + 1e-6)
+
+
+def test_not_tried_while_a_rotor_is_pinned(models):
+    """A failed rotor's input box is one point, which the Riccati answer never meets: it
+    is not tried while a rotor is pinned, and tried again once all are healthy."""
+    mpc = NonlinearMpc(models("hexacopter"), compiled=False)
+    assert mpc._qp._unconstrained.enabled
+    mpc.set_rotor_health(np.array([0.0, 1, 1, 1, 1, 1]))
+    assert not mpc._qp._unconstrained.enabled
+    mpc.set_rotor_health(np.ones(6))
+    assert mpc._qp._unconstrained.enabled

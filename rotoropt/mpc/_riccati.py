@@ -176,6 +176,7 @@ class UnconstrainedStep:
 
     def __init__(self, function: ca.Function) -> None:
         self._function = BufferedFunction(function)
+        self.enabled = True
 
     def set_weights(self, flat: np.ndarray) -> None:
         """The square roots of the state weights, flat as the stage Function takes them."""
@@ -187,6 +188,9 @@ class UnconstrainedStep:
         args[6][:], args[7][:] = box
         if voltage is not None:
             args[8][:], args[9][:] = voltage
+        # A pinned input (a failed rotor's box is one point) is never met by the Riccati
+        # answer: do not try while one is.
+        self.enabled = bool(np.all(box[0] < box[1]))
 
     def try_step(self, w, x0, ref, s_ref, d) -> tuple[np.ndarray, np.ndarray] | None:
         """``(w_new, dw)`` if the unconstrained answer satisfies every row, else ``None``."""

@@ -303,7 +303,7 @@ class ShootingQp:
         """
         n_xs, n_s, n_sig = self.sizes
         n_x, n_eq, n, horizon = self.n_x, self.n_eq, self.n, self.horizon
-        if self._unconstrained is not None:
+        if self._unconstrained is not None and self._unconstrained.enabled:
             found = self._unconstrained.try_step(w, x0, ref.ravel(), s_ref.ravel(), d)
             if found is not None:
                 # The next OSQP solve starts from this step (its duals from scratch).
