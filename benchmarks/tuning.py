@@ -1,9 +1,9 @@
 """PID tuning speed (issue 5): ``run(quick) -> dict`` and ``__main__``.
 
 A full-cascade tuning of the Crazyflie (16 decision variables: P/I/D of every loop,
-roll = pitch and north = east), the default scenarios of 5 s at 500 Hz, ITAE, Ms <= 1.7, robust
-off, 40 ipopt iterations at most, timed with ``time.perf_counter`` around the whole
-:func:`rotoropt.tune_pid` call:
+roll = pitch and north = east) with :class:`rotoropt.tuning.TuningOptions`' defaults (the default
+scenarios at 500 Hz, ITAE, Ms <= 1.7, robust off, ipopt to convergence), timed with
+``time.perf_counter`` around the whole :func:`rotoropt.tune_pid` call:
 
 * cold cache: a fresh, empty ``ROTOROPT_CACHE_DIR``, so the scenario cost and its gradient
   are generated and compiled (gcc -O1);
@@ -38,9 +38,9 @@ from rotoropt.tuning import (
 SECTION = "PID tuning"
 
 
-def _tune(model, settings: dict) -> dict:
+def _tune(model, options) -> dict:
     start = time.perf_counter()
-    result = rotoropt.tune_pid(model, **settings)
+    result = rotoropt.tune_pid(model, options)
     wall = time.perf_counter() - start
     return {
         "wall": wall,
@@ -49,28 +49,29 @@ def _tune(model, settings: dict) -> dict:
         "iterations": result.iterations,
         "cost": result.cost,
         "initial_cost": result.initial_cost,
-        "ms_max": max(m.ms for m in result.margins.values()),
+        "ms_max": max(m.ms for m in result.input_margins.values()),
+        "status": result.status,
     }
 
 
-def _settings(quick: bool) -> dict:
-    """``tune_pid`` keywords. Quick: 2 scenarios of 0.2 s, 2 iterations, SX VM (no compile)."""
+def _options(quick: bool) -> rotoropt.tuning.TuningOptions:
+    """Quick: 2 scenarios of 0.2 s, 2 iterations, SX VM (no compile); else the defaults."""
     if quick:
-        return {
-            "duration": 0.2,
-            "max_iter": 2,
-            "scenarios": default_scenarios()[:2],
-            "ms_points": 20,
-            "compile": False,
-        }
-    return {"duration": 5.0, "max_iter": 40}
+        return rotoropt.tuning.TuningOptions(
+            duration=0.2,
+            max_iter=2,
+            scenarios=default_scenarios()[:2],
+            ms_points=20,
+            compile=False,
+        )
+    return rotoropt.tuning.TuningOptions()
 
 
 def run(quick: bool = False) -> dict:
     """Cold- and warm-cache tuning times: ``rows``, ``figures`` and ``markdown`` lines."""
     model = rotoropt.Model(rotoropt.load_vehicle("crazyflie"))
-    settings = _settings(quick)
-    scenarios = settings.get("scenarios") or default_scenarios()
+    options = _options(quick)
+    scenarios = options.scenarios or default_scenarios()
     repeats = 1 if quick else 3
     old = os.environ.get("ROTOROPT_CACHE_DIR")
     cold, warm, evals, grads = [], [], [], []
@@ -78,17 +79,10 @@ def run(quick: bool = False) -> dict:
         for _ in range(repeats):
             with tempfile.TemporaryDirectory() as folder:
                 os.environ["ROTOROPT_CACHE_DIR"] = folder
-                cold.append(_tune(model, settings))
-                warm.append(_tune(model, settings))
-                gains = rotoropt.default_gains(model, dt=2e-3)
-                problem = tuning_problem(
-                    model,
-                    gains,
-                    duration=settings["duration"],
-                    scenarios=settings.get("scenarios"),
-                    ms_points=settings.get("ms_points", 200),
-                    compile=settings.get("compile", True),
-                )
+                cold.append(_tune(model, options))
+                warm.append(_tune(model, options))
+                gains = rotoropt.default_gains(model, dt=options.dt)
+                problem = tuning_problem(model, gains, options)
                 theta = problem.theta_of(gains)
                 objective = problem.simulation.objective
                 for k in range(5):
@@ -105,12 +99,12 @@ def run(quick: bool = False) -> dict:
         else:
             os.environ["ROTOROPT_CACHE_DIR"] = old
 
-    case = f"crazyflie, {len(scenarios)} scenarios x {settings['duration']:g} s"
+    case = f"crazyflie, {len(scenarios)} scenarios x {options.duration:g} s"
     rows = []
     figures = []
     for label, runs in (("cold cache (compile)", cold), ("warm cache", warm)):
-        stats = {k: summary([r[k] for r in runs]) for k in runs[0]}
-        rows.append({"case": label, **stats})
+        stats = {k: summary([r[k] for r in runs]) for k in runs[0] if k != "status"}
+        rows.append({"case": label, "status": sorted({r["status"] for r in runs}), **stats})
         figures.append(Figure(SECTION, case, f"tune_pid wall, {label}", "s", **stats["wall"]))
     evaluation = summary([t * 1e3 for t in evals])
     gradient = summary([t * 1e3 for t in grads])
@@ -120,12 +114,15 @@ def run(quick: bool = False) -> dict:
     ]
     lines = [
         f"Crazyflie, full cascade (16 variables), {len(scenarios)} scenarios x "
-        f"{settings['duration']:g} s at 500 Hz "
-        f"(Heun physics, motor dynamics), ITAE, Ms <= 1.7, at most {settings['max_iter']} ipopt "
-        "iterations (limited-memory Hessian). Wall time of the whole `tune_pid` call: median "
+        f"{options.duration:g} s at 500 Hz "
+        f"(Heun physics, motor dynamics), ITAE, Ms <= {options.ms_max:g}, at most "
+        f"{options.max_iter} ipopt iterations (limited-memory Hessian, tol {options.tol:g}, "
+        f"acceptable {options.acceptable_tol:g} with a relative cost change below "
+        f"{options.acceptable_obj_change_tol:g} for {options.acceptable_iter} iterations). Wall "
+        "time of the whole `tune_pid` call: median "
         f"(interquartile range) of {repeats} run(s); setup = wall - ipopt time (trim, "
         "linearisation, building, generating and compiling or loading the libraries, "
-        "margins). Target: < 60 s."
+        "margins). Target (issue 13): <= 20 s cold, <= 10 s warm."
         + (
             " **Quick run: 2 scenarios of 0.2 s, 2 iterations, SX VM (nothing compiled, so"
             " cold and warm are the same work), for checking only.**"
@@ -133,9 +130,9 @@ def run(quick: bool = False) -> dict:
             else ""
         ),
         "",
-        "| case | wall (s) | setup (s) | ipopt (s) | iterations | cost (initial -> final) "
-        "| max Ms (python-control) | runs |",
-        "|---|---:|---:|---:|---:|---|---:|---:|",
+        "| case | wall (s) | setup (s) | ipopt (s) | iterations | ipopt status "
+        "| cost (initial -> final) | max Ms at the plant input | runs |",
+        "|---|---:|---:|---:|---:|---|---|---:|---:|",
     ]
 
     def cell(stats: dict) -> str:
@@ -144,7 +141,8 @@ def run(quick: bool = False) -> dict:
     for r in rows:
         lines.append(
             f"| {r['case']} | {cell(r['wall'])} | {cell(r['setup'])} | {cell(r['solve'])} | "
-            f"{r['iterations']['median']:.0f} | {r['initial_cost']['median']:.4f} -> "
+            f"{r['iterations']['median']:.0f} | {', '.join(r['status'])} | "
+            f"{r['initial_cost']['median']:.4f} -> "
             f"{r['cost']['median']:.4f} | {r['ms_max']['median']:.3f} | {r['wall']['runs']} |"
         )
     lines += [

@@ -42,29 +42,31 @@ from matplotlib.figure import Figure
 import rotoropt
 from rotoropt.files import atomic_write_text, study_folder
 from rotoropt.pid import loop_responses
-from rotoropt.tuning import tune_derivative_free, tuning_problem
+from rotoropt.tuning import default_scenarios, tune_derivative_free, tuning_problem
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT_OUT = "tune-pid-short"
 DT = 2e-3  # 500 Hz physics, as in the tuning objective
+# The tuner's settings: TuningOptions' defaults (what `rotoropt tune` uses) in the full
+# setting; 1 s scenarios and 6 iterations in the short one.
 FULL = {
     "presets": ("crazyflie", "hummingbird", "racer-5in", "hexacopter"),
-    "duration": 5.0,
-    "max_iter": 40,
-    "nelder_mead": 600,
-    "differential_evolution": 1600,
+    "options": rotoropt.tuning.TuningOptions(dt=DT),
+    "nelder_mead": 300,
+    "differential_evolution": 800,
     "fly": 5.0,
     "checks": 1.0,
 }
 SHORT = {
     "presets": ("crazyflie",),
-    "duration": 1.0,
-    "max_iter": 6,
+    "options": rotoropt.tuning.TuningOptions(dt=DT, duration=1.0, max_iter=6),
     "nelder_mead": 40,
     "differential_evolution": 0,
     "fly": 2.0,
     "checks": 0.25,
 }
+# Held-out checks: a tuned flight may be at most this much worse than the default one.
+WORSE = 1.10
 CENTER = (0.0, 0.0, -1.0)
 STEPS = (
     ("north", (1.0, 0.0, 0.0), 0.0),
@@ -87,54 +89,83 @@ def flights(model, gains, duration: float) -> dict:
 
 
 def checks(name: str, scale: float) -> list[tuple]:
-    """``(label, vehicle, reference, duration, disturbances, steady_after)`` off-objective
-    flights; ``scale`` shortens them (the short setting)."""
+    """``(label, vehicle, reference, duration, disturbances, steady_after, judged)``
+    off-objective flights, none of them in the objective; ``judged`` is the figure the
+    held-out verdict compares (``rmse_mm``, ``steady_rmse_mm`` or ``settling_s``); ``scale``
+    shortens them (the short setting). Every flight uses the preset's own aerodynamics but
+    the first (the drag-free acceptance circle of the PID-vs-MPC study)."""
     vehicle = rotoropt.load_vehicle(name)
     calm = vehicle.replace(aero=rotoropt.vehicle.Aero())
     heavy = rotoropt.Disturbances(mismatch=rotoropt.disturbances.Mismatch(mass_scale=1.2))
+    inertia = rotoropt.Disturbances(mismatch=rotoropt.disturbances.Mismatch(inertia_scale=1.2))
+    circle = rotoropt.references.circle(1.0, 5.0, center=CENTER)
+    step = rotoropt.references.step((2.0, 0.0, -1.0), start=CENTER)
+    # The PID-vs-MPC study's figure-eight: 13.7 m/s^2 sideways at the turns, twice what the
+    # 35 deg tilt limit allows.
+    eight = rotoropt.references.figure_eight(1.0, 2.4, center=CENTER)
     out = [
-        (
-            "circle 0.2 Hz, no drag",
-            calm,
-            rotoropt.references.circle(1.0, 5.0, center=CENTER),
-            15,
-            None,
-            5,
-        ),
-        ("2 m step", vehicle, rotoropt.references.step((2.0, 0.0, -1.0), start=CENTER), 6, None, 3),
-        (
-            "circle, mass +20 %",
-            vehicle,
-            rotoropt.references.circle(1.0, 5.0, center=CENTER),
-            15,
-            heavy,
-            5,
-        ),
-        (
-            "circle 2.6 s",
-            vehicle,
-            rotoropt.references.circle(1.0, 2.6, center=CENTER),
-            10.4,
-            None,
-            2.6,
-        ),
-    ]
+        ("circle 0.2 Hz, no drag", calm, circle, 15, None, 5, "rmse_mm"),
+        ("2 m step", vehicle, step, 6, None, 3, "settling_s"),
+        ("circle, mass +20 %", vehicle, circle, 15, heavy, 5, "rmse_mm"),
+        ("circle 2.6 s", vehicle, rotoropt.references.circle(1.0, 2.6, center=CENTER), 10.4, None, 2.6,
+         "rmse_mm"),
+        ("figure-eight at the tilt limit", vehicle, eight, 9.6, None, 2.4, "rmse_mm"),
+        ("2 m step, inertia +20 %", vehicle, step, 6, inertia, 3, "settling_s"),
+    ]  # fmt: skip
     if vehicle.n_rotors > 4:
         fault = rotoropt.Disturbances(faults=(rotoropt.disturbances.RotorFault(0, at=1.0),))
-        out.append(("rotor 1 fails at 1 s", vehicle, rotoropt.references.hold(CENTER), 6, fault, 1))
-    return [(a, b, c, d * scale, e, f * scale) for a, b, c, d, e, f in out]
+        out.append(
+            (
+                "rotor 1 fails at 1 s",
+                vehicle,
+                rotoropt.references.hold(CENTER),
+                6,
+                fault,
+                1,
+                "steady_rmse_mm",
+            )
+        )
+    return [(a, b, c, d * scale, e, f * scale, g) for a, b, c, d, e, f, g in out]
+
+
+def _peak_tilt_deg(flight) -> float:
+    """Largest angle (deg) between the body z axis and the vertical over the flight."""
+    phi, theta = flight.state[:, 6], flight.state[:, 7]
+    return float(np.degrees(np.max(np.arccos(np.clip(np.cos(phi) * np.cos(theta), -1, 1)))))
+
+
+def verdict(row: dict) -> str:
+    """``ok`` when the tuned figure is within 10 % of the default one (or both are tiny:
+    under 0.1 mm, or no settling), else what goes wrong: the ratio and, from the flights,
+    the likely cause (rotor saturation or tilt at the limit, which the objective's scenarios
+    rarely reach)."""
+    key = row["judged"]
+    d, t = row["default"], row["tuned"]
+    if d[key] is None or t[key] is None:
+        return "ok" if t[key] is not None or d[key] is None else "tuned never settles"
+    if t[key] <= WORSE * d[key] or (key != "settling_s" and t[key] < 0.1):
+        return "ok"
+    why = []
+    if t["saturated"] > d["saturated"] + 0.02:
+        why.append(f"rotors saturated {100 * t['saturated']:.0f} % of the time against "
+                   f"{100 * d['saturated']:.0f} %")  # fmt: skip
+    if t["peak_tilt_deg"] > d["peak_tilt_deg"] + 1:
+        why.append(f"peak tilt {t['peak_tilt_deg']:.0f} deg against {d['peak_tilt_deg']:.0f}")
+    cause = "; ".join(why) or "same saturation and tilt: the tuned loops are slower here"
+    return f"worse by {100 * (t[key] / d[key] - 1):.0f} % ({cause})"
 
 
 def off_objective(name: str, tuned, scale: float) -> list[dict]:
-    """Position RMSE (whole flight and after ``steady_after``) and 2 % settling, per check.
+    """Position RMSE (whole flight and after ``steady_after``), 2 % settling, saturated
+    fraction and peak tilt, per check, and the held-out verdict.
 
     "default" are the gains ``rotoropt.fly`` uses without ``gains=`` (``default_gains`` at
     its 1 ms step: stronger than the 2 ms defaults the tuner starts from).
     """
     rows = []
-    for label, vehicle, reference, duration, disturbances, steady in checks(name, scale):
+    for label, vehicle, reference, duration, disturbances, steady, judged in checks(name, scale):
         model = rotoropt.Model(vehicle)
-        row = {"check": label}
+        row = {"check": label, "judged": judged}
         for which, gains in (("default", rotoropt.default_gains(model)), ("tuned", tuned)):
             flight = rotoropt.fly(
                 model, reference, gains=gains, duration=duration, disturbances=disturbances
@@ -145,7 +176,10 @@ def off_objective(name: str, tuned, scale: float) -> list[dict]:
                 "rmse_mm": 1e3 * metrics.rmse,
                 "steady_rmse_mm": 1e3 * float(np.sqrt(np.mean(error[flight.time >= steady] ** 2))),
                 "settling_s": metrics.settling_time,
+                "saturated": metrics.saturated_fraction,
+                "peak_tilt_deg": _peak_tilt_deg(flight),
             }
+        row["verdict"] = verdict(row)
         rows.append(row)
     return rows
 
@@ -244,17 +278,11 @@ def tune_preset(name: str, setting: dict, out: Path, gains_dir: Path, first: boo
                 f"{step.cost:.5f} violation {step.violation:.1e} ({step.elapsed:.1f} s)"
             )
 
-    result = rotoropt.tune_pid(
-        model,
-        initial=initial,
-        duration=setting["duration"],
-        dt=DT,
-        max_iter=setting["max_iter"],
-        progress=show,
-    )
+    options = setting["options"]
+    result = rotoropt.tune_pid(model, options, initial=initial, progress=show)
     saved = result.save(gains_dir / f"{name}-tuned.toml")
     progress(f"{name}: {result.message} ({result.wall_time:.1f} s); gains -> {saved}")
-    problem = tuning_problem(model, initial, duration=setting["duration"], dt=DT, compile=True)
+    problem = tuning_problem(model, initial, options)
     baselines = []
     for method, budget in (
         ("nelder-mead", setting["nelder_mead"]),
@@ -299,6 +327,13 @@ def tune_preset(name: str, setting: dict, out: Path, gains_dir: Path, first: boo
     }
 
 
+def scenario_text(options) -> str:
+    """The objective's scenarios, by name, for the report."""
+    scenarios = options.scenarios or default_scenarios()
+    names = ", ".join(s.name for s in scenarios)
+    return f"{len(scenarios)} scenarios ({names}), {options.duration:g} s each at 500 Hz"
+
+
 def _f(value, digits: int = 3) -> str:
     if value is None:
         return "-"
@@ -306,15 +341,17 @@ def _f(value, digits: int = 3) -> str:
 
 
 def markdown(rows: list[dict], setting: dict, full: bool, elapsed: float) -> str:
+    options = setting["options"]
     lines = [
         "# Tuning the cascaded PID (study `studies/tune_pid.py`)",
         "",
         f"Generated by `python studies/tune_pid.py{' --full' if full else ''}` in "
-        f"{elapsed:.0f} s. Scenarios: 1 m steps north, east, up, a 90 deg yaw step, a "
-        "gust in hover, a 1 m circle at 0.2 Hz without drag, the same circle on a plant "
-        "20 % heavier (with drag) and hover in a steady 2.8 m/s wind, "
-        f"{setting['duration']:g} s each at 500 Hz; ITAE objective, Ms <= 1.7 at the plant "
-        f"input; ipopt at most {setting['max_iter']} iterations. Flights for overshoot, "
+        f"{elapsed:.0f} s. Objective: {scenario_text(options)} (docs/tuning.md); ITAE, Ms <= "
+        f"{options.ms_max:g} at the plant input; ipopt at most {options.max_iter} iterations, "
+        f"converged when its NLP error is below {options.tol:g} (Solve_Succeeded) or, "
+        f"acceptable, below {options.acceptable_tol:g} with the cost changing by less than "
+        f"{options.acceptable_obj_change_tol:g} (relative) for {options.acceptable_iter} "
+        "iterations in a row (Solved_To_Acceptable_Level). Flights for overshoot, "
         f"settling and energy: `rotoropt.fly`, {setting['fly']:g} s per step, dt = 2 ms. "
         "Margins at the plant input (what `ms_max` bounds): each actuator channel "
         "(collective, roll, pitch, yaw) broken with the rest of the cascade closed; the table "
@@ -346,7 +383,7 @@ def markdown(rows: list[dict], setting: dict, full: bool, elapsed: float) -> str
         "## Gradient tuner against derivative-free search (same objective, same simulator)",
         "",
         "Both call the same compiled simulation of the scenarios; the derivative-free runs "
-        "charge infeasible points (headroom or Ms violated) a penalty and keep the best "
+        "charge infeasible points (Ms bound violated) a penalty and keep the best "
         "feasible point. Wall time of the gradient tuner is the whole `tune_pid` call "
         "(building, loading the cached libraries, solving, margins); the baselines' is the "
         "search alone (the problem is built before).",
@@ -378,9 +415,15 @@ def markdown(rows: list[dict], setting: dict, full: bool, elapsed: float) -> str
         "`Disturbances(mismatch=Mismatch(mass_scale=1.2))` (the plant is heavier, the "
         "controller keeps the nominal mass).",
         "",
+        "",
+        "None of these flights is in the objective. Verdict: the tuned gains may be at most "
+        f"{100 * (WORSE - 1):.0f} % worse than the default ones on the judged figure (settling "
+        "for the steps, the steady RMSE for the rotor failure, the RMSE otherwise); where they "
+        "are, the verdict gives the saturated fraction and peak tilt of both flights.",
+        "",
         "| preset | check | RMSE default (mm) | RMSE tuned (mm) | steady default (mm) |"
-        " steady tuned (mm) | settling default (s) | settling tuned (s) |",
-        "|---|---|---:|---:|---:|---:|---:|---:|",
+        " steady tuned (mm) | settling default (s) | settling tuned (s) | verdict |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---|",
     ]
     for row in rows:
         for check in row["checks"]:
@@ -388,7 +431,7 @@ def markdown(rows: list[dict], setting: dict, full: bool, elapsed: float) -> str
             lines.append(
                 f"| {row['preset']} | {check['check']} | {d['rmse_mm']:.2f} | "
                 f"{t['rmse_mm']:.2f} | {d['steady_rmse_mm']:.2f} | {t['steady_rmse_mm']:.2f} | "
-                f"{_f(d['settling_s'])} | {_f(t['settling_s'])} |"
+                f"{_f(d['settling_s'])} | {_f(t['settling_s'])} | {check['verdict']} |"
             )
     lines += ["", "Figures: `figures/tune_<preset>_steps.png`, `figures/tune_<preset>_bode.png`."]
     for row in rows:
@@ -398,14 +441,24 @@ def markdown(rows: list[dict], setting: dict, full: bool, elapsed: float) -> str
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--full", action="store_true", help="four presets, 5 s scenarios")
+    parser.add_argument("--full", action="store_true", help="four presets, default settings")
     parser.add_argument(
         "--out", default=None, help=f"output folder (default: docs with --full, else ./{SHORT_OUT})"
     )
     parser.add_argument("--gains", default=None, help="folder of the tuned gains files")
+    parser.add_argument(
+        "--markdown-only",
+        action="store_true",
+        help="rewrite tune_pid.md from the tune_pid.json in --out (no tuning, no flights)",
+    )
     args = parser.parse_args(argv)
     setting = FULL if args.full else SHORT
     out = study_folder(args.out, args.full, SHORT_OUT)
+    if args.markdown_only:
+        saved = json.loads((out / "tune_pid.json").read_text())
+        text = markdown(saved["rows"], setting, args.full, saved["elapsed_s"])
+        atomic_write_text(out / "tune_pid.md", text)
+        return 0
     gains_dir = (
         Path(args.gains)
         if args.gains
@@ -421,7 +474,15 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(
         out / "tune_pid.json",
-        json.dumps({"setting": setting, "rows": rows, "elapsed_s": elapsed}, indent=1) + "\n",
+        json.dumps(
+            {
+                "setting": {**setting, "options": setting["options"].to_dict()},
+                "rows": rows,
+                "elapsed_s": elapsed,
+            },
+            indent=1,
+        )
+        + "\n",
     )
     atomic_write_text(out / "tune_pid.md", markdown(rows, setting, args.full, elapsed))
     progress(f"wrote {out / 'tune_pid.md'} and {out / 'tune_pid.json'} ({elapsed:.0f} s)")

@@ -20,3 +20,9 @@ def test_tune_writes_gains_and_json(tmp_path, capsys):
     gains = load_gains(out)
     assert gains["rate_p_roll"] == result["gains"]["rate_p_roll"]
     assert set(result["margins"]) >= {"roll rate", "north velocity", "yaw", "down"}
+    # ipopt's status, honestly: two iterations cannot converge (issue 13, point 3).
+    assert result["converged"] is False and result["status"] == "Maximum_Iterations_Exceeded"
+    assert result["iterations"] == 2
+    # The flags reached tune_pid through TuningOptions.
+    assert result["options"]["duration"] == 0.3 and result["options"]["max_iter"] == 2
+    assert result["options"]["compile"] is False

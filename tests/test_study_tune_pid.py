@@ -29,11 +29,22 @@ def test_study_short_setting(tmp_path, capsys):
         assert (tmp_path / "figures" / f"tune_crazyflie_{kind}.png").stat().st_size > 1000
     text = (tmp_path / "tune_pid.md").read_text()
     assert "| crazyflie | tuned |" in text
-    # Off-objective flights (circle without drag, 2 m step, mass error, fast circle).
-    assert [c["check"] for c in row["checks"]][:3] == [
+    # Held-out flights, none in the objective (issue 13, point 4).
+    assert [c["check"] for c in row["checks"]] == [
         "circle 0.2 Hz, no drag",
         "2 m step",
         "circle, mass +20 %",
+        "circle 2.6 s",
+        "figure-eight at the tilt limit",
+        "2 m step, inertia +20 %",
     ]
     assert all(c[w]["rmse_mm"] > 0 for c in row["checks"] for w in ("default", "tuned"))
     assert "| crazyflie | 2 m step |" in text
+    # Every check has its verdict, computed from the two flights' judged figure.
+    for check in row["checks"]:
+        d, t = check["default"][check["judged"]], check["tuned"][check["judged"]]
+        if d is not None and t is not None and t > 1.1 * d and t >= 0.1:
+            assert check["verdict"].startswith("worse by")
+        assert check["verdict"] in text
+    # ipopt's own status, as tune_pid reports it (6 iterations: not converged here).
+    assert row["result"]["status"] in text and "iterations" in text

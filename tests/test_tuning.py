@@ -111,17 +111,20 @@ def test_simulation_function_gradient_matches_symbolic_route(small_problem):
     """The cached numeric Callback (what ipopt calls) against the symbolic unrolled loop."""
     model, gains, scenarios, problem = small_problem
     built = build_objective(model, gains, scenarios=scenarios, duration=0.3)
-    theta = problem.theta_of(gains) * 1.1  # away from the defaults: every gain matters
+    # Away from the defaults (log-gains 0, D terms 0): every gain matters.
+    theta = problem.theta_of(gains) + 0.1
     g = ca.MX.sym("g", gains.vector().size)
     t = built.terms(g)
-    total = t[0] + problem.weights[0] * t[1] + problem.weights[1] * t[2]
+    total = t[0] + sum(w * t[k + 1] for k, w in enumerate(problem.weights))
     symbolic = ca.Function("f", [g], [total, ca.gradient(total, g)])
     value, gradient = (np.asarray(v).ravel() for v in symbolic(problem.gains(theta)))
     j, _, _ = problem.simulation.values(theta)
-    d_cost, _ = problem.simulation.derivatives(theta)
-    # Same expressions evaluated through two Function graphs: equal to rounding.
+    d_cost = problem.simulation.derivatives(theta)
+    # Same expressions evaluated through two Function graphs: equal to rounding. The
+    # log-gains' chain rule by hand: dg/dtheta_j = mapping[:, j] exp(theta_j).
     assert j == pytest.approx(value[0], rel=1e-10)
-    np.testing.assert_allclose(d_cost, gradient @ problem.mapping, rtol=1e-8, atol=1e-12)
+    chain = np.where(problem.log, np.exp(theta), 1.0)
+    np.testing.assert_allclose(d_cost, (gradient @ problem.mapping) * chain, rtol=1e-8, atol=1e-12)
     # ipopt's view: the Jacobian of the Callback through CasADi's AD machinery.
     x = ca.MX.sym("x", theta.size)
     jac = ca.Function("cost_jacobian", [x], [ca.jacobian(problem.cost(x), x)])
@@ -136,13 +139,11 @@ def test_derivative_free_baseline_keeps_best_feasible(small_problem):
     assert result.evaluations == 12
     assert result.cost <= result.initial_cost
     theta = problem.theta_of(result.gains)
-    j, headroom, _ = problem.simulation.values(theta)
+    j = problem.simulation.values(theta)[0]
     assert j == pytest.approx(result.cost, rel=1e-9)
-    initial_headroom = problem.simulation.values(problem.theta_of(gains))[1]
-    if result.feasible:  # never worse than the initial gains' excess (the relaxed bound)
-        assert headroom <= max(initial_headroom, 0.0)
-    else:  # no feasible point seen (the defaults saturate here): the initial gains back
-        assert result.gains == gains and result.cost == result.initial_cost
+    # The defaults meet Ms <= 1.7 here, so a feasible point was seen and the best kept.
+    assert result.feasible
+    assert np.all(np.asarray(problem.constraint_ms(theta)).ravel() <= problem.upper_g + 1e-9)
     de = tune_derivative_free(problem, gains, method="differential-evolution", max_evaluations=20)
     assert de.evaluations <= 20 and de.cost <= de.initial_cost
 
@@ -181,9 +182,9 @@ def test_ms_bound_is_on_the_channels_at_the_plant_input(small_problem):
     from rotoropt.pid._margins_input import input_margins
 
     model, gains, scenarios, problem = small_problem
-    theta = problem.theta_of(gains) * 1.1
+    theta = problem.theta_of(gains) + 0.1
     rows = np.asarray(problem.constraint_ms(theta)).ravel().reshape(4, -1)
-    assert all(label.startswith("|S_in| ") for label in problem.labels[1:])
+    assert all(label.startswith("|S_in| ") for label in problem.labels)
     margins, _ = input_margins(problem.channels, problem.system, problem.gains(theta))
     dense = np.array([m.ms for m in margins.values()])
     assert np.all(rows.max(axis=1) <= dense * (1 + 1e-9))

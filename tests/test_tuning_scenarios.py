@@ -12,19 +12,24 @@ from rotoropt.tuning._objective import _initial_states, build_objective
 from rotoropt.tuning._scenarios import Scenario, default_scenarios, plant_factors
 
 
-def test_default_scenarios_keep_the_issue_ones_and_add_tracking_and_loads():
+def test_default_scenarios_cover_every_loop_in_five_flights():
     scenarios = {s.name: s for s in default_scenarios()}
-    # The issue's required defaults, unchanged.
-    assert scenarios["step north"].target == (1.0, 0.0, 0.0)
-    assert scenarios["step east"].target == (0.0, 1.0, 0.0)
-    assert scenarios["step up"].target == (0.0, 0.0, -1.0)
-    assert scenarios["yaw step"].yaw == pytest.approx(math.pi / 2)
-    assert scenarios["gust"].gust is not None
+    assert len(scenarios) == 5
+    # A 1 m step along the diagonal: both horizontal axes at once, normalised by 1 m.
+    diagonal = scenarios["step north-east"]
+    assert np.linalg.norm(diagonal.target) == pytest.approx(1.0)
+    assert diagonal.target[0] == pytest.approx(diagonal.target[1]) and diagonal.error_scale == 1
+    up = scenarios["step up and yaw"]
+    assert up.target == (0.0, 0.0, -1.0) and up.yaw == pytest.approx(math.pi / 2)
+    assert up.yaw_scale == pytest.approx(math.pi / 2)
+    wind = scenarios["gust in steady wind"]
+    assert wind.gust is not None and any(wind.wind)
     circle = scenarios["circle"]
-    assert circle.reference is not None and not circle.aero and circle.track_after == 1.0
+    assert circle.reference is not None and circle.track_after == 1.0
     heavy = scenarios["circle, mass +20 %"]
-    assert heavy.mismatch.mass_scale == 1.2 and heavy.aero
-    assert any(scenarios["steady wind"].wind)
+    assert heavy.mismatch.mass_scale == 1.2
+    # Every scenario flies the preset's own aerodynamics (issue 13, point 4).
+    assert all(s.aero for s in scenarios.values())
 
 
 def test_plant_factors_apply_mismatch_and_drag_switch():

@@ -25,13 +25,14 @@ def register(commands) -> None:
     p.add_argument("--objective", choices=("itae", "ise"), default="itae")
     p.add_argument("--ms-max", type=_ms_bound, default=1.7, metavar="MS", help="Ms bound (1.7)")
     p.add_argument("--robust", action="store_true", help="mass/inertia +-20 %%, kT -10 %%")
+    # None: TuningOptions' default (the one place that states it).
     p.add_argument(
-        "--duration", type=positive("duration", unit="s"), default=5.0, metavar="S",
-        help="per scenario (5)",
+        "--duration", type=positive("duration", unit="s"), default=None, metavar="S",
+        help="per scenario (TuningOptions' default, 3)",
     )  # fmt: skip
     p.add_argument(
-        "--max-iter", type=positive_int("max-iter"), default=40, metavar="N",
-        help="ipopt iterations (40)",
+        "--max-iter", type=positive_int("max-iter"), default=None, metavar="N",
+        help="ipopt iterations (TuningOptions' default, 100)",
     )  # fmt: skip
     p.add_argument("--no-compile", action="store_true", help="SX virtual machine only")
     p.add_argument("--out", metavar="GAINS.toml", help="write the tuned gains (for fly --gains)")
@@ -58,6 +59,7 @@ def _save(result, path) -> bool:
 def _tune(args) -> int:
     from rotoropt._util.output import output_file
     from rotoropt.model._resolve import as_model
+    from rotoropt.tuning._options import TuningOptions
     from rotoropt.tuning._tune import tune_pid
 
     if args.out is not None:
@@ -73,22 +75,22 @@ def _tune(args) -> int:
             flush=True,
         )
 
-    result = tune_pid(
-        model,
+    given = {"duration": args.duration, "max_iter": args.max_iter}
+    options = TuningOptions(
         objective=args.objective,
         ms_max=args.ms_max,
         robust=args.robust,
-        duration=args.duration,
-        max_iter=args.max_iter,
         compile=not args.no_compile,
-        progress=show,
+        **{k: v for k, v in given.items() if v is not None},
     )
+    result = tune_pid(model, options, progress=show)
     print(file=sys.stderr)
     saved = _save(result, args.out) if args.out is not None else False
     if args.json:
         print(json.dumps(result.to_dict()))
     else:
         print(f"{model.vehicle.name}: {result.message}")
+        print(f"  ipopt: {result.status} after {result.iterations} iterations")
         print(f"  cost {result.initial_cost:.6g} -> {result.cost:.6g} in {result.wall_time:.1f} s")
         header = f"{'Ms before':>9s} {'Ms after':>9s} {'GM dB':>7s} {'PM deg':>7s}"
         print(f"  {'at the plant input':22s} {header}")

@@ -3,10 +3,9 @@
 :func:`tune_derivative_free` minimises the cost of a :func:`rotoropt.tuning._tune.tuning_problem`
 with scipy's Nelder-Mead or differential evolution, calling the same compiled
 simulation (:class:`rotoropt.tuning._function.SimulationFunction`, cost only, no gradient)
-and the same constraints (the headroom bound relaxed to the initial gains' excess, as in
-:func:`rotoropt.tune_pid`): a point that violates the headroom or ``Ms`` constraints is
-charged ``J + 10 (1 + sum of violations)``, so any feasible point beats any infeasible one,
-and the best *feasible* point seen is returned.
+and the same ``Ms`` constraints: a point that violates them is charged
+``J + 10 (1 + sum of violations)``, so any feasible point beats any infeasible one, and the
+best *feasible* point seen is returned.
 """
 
 from __future__ import annotations
@@ -93,8 +92,8 @@ def tune_derivative_free(
     began = time.perf_counter()
     lower, upper = problem.lower, problem.upper
     theta0 = problem.theta_of(initial)
-    n_ms = problem.upper_g.size - 1
-    ms_bound = problem.upper_g[1:]
+    n_ms = problem.upper_g.size
+    ms_bound = problem.upper_g
     count = [0]
     best = {"x": theta0, "f": np.inf}
     history: list[tuple[int, float, float]] = []
@@ -104,8 +103,8 @@ def tune_derivative_free(
             raise _Stop
         theta = np.clip(np.asarray(theta, float), lower, upper)
         count[0] += 1
-        cost, headroom, _ = problem.simulation.values(theta)
-        violation = max(headroom - allowed, 0.0)
+        cost = problem.simulation.values(theta)[0]
+        violation = 0.0
         if n_ms:
             ms = np.asarray(problem.constraint_ms(theta), float).ravel()
             violation += float(np.sum(np.maximum(ms - ms_bound, 0.0)))
@@ -118,15 +117,14 @@ def tune_derivative_free(
             return 1e3 * _PENALTY
         return cost if violation <= 1e-9 else cost + _PENALTY * (1.0 + violation)
 
-    initial_cost, initial_headroom, _ = problem.simulation.values(theta0)
-    allowed = max(initial_headroom, 0.0)  # as tune_pid: never worse than the initial gains
+    initial_cost = problem.simulation.values(theta0)[0]
     try:
         if method == "nelder-mead":
-            # Initial simplex: +25 % on each scaled gain (about 1), clipped to the bounds.
+            # Initial simplex: +25 % on each gain (0.22 on a log-gain, 0.25 on a linearly
+            # scaled D term, whose variable is 0 at the defaults), clipped to the bounds.
+            step = np.where(problem.log, np.log(1.25), 0.25)
             simplex = [theta0] + [
-                np.clip(
-                    theta0 + 0.25 * np.eye(theta0.size)[k] * np.maximum(theta0, 0.2), lower, upper
-                )
+                np.clip(theta0 + step[k] * np.eye(theta0.size)[k], lower, upper)
                 for k in range(theta0.size)
             ]
             scipy.optimize.minimize(

@@ -7,8 +7,8 @@ Functions every run. Instead :class:`SimulationFunction` wraps the two precompil
 Functions of :class:`rotoropt.tuning._objective.TuningObjective` (cost only, and cost with
 its reverse-mode gradient) in a :class:`casadi.Callback` whose Jacobian is a second
 Callback; both read a small cache keyed by the decision vector, so one simulation with its
-reverse sweep serves the four requests of an iteration, and a line-search trial point
-costs one forward simulation only.
+reverse sweep serves the cost and gradient requests of an iteration, and a line-search
+trial point costs one forward simulation only.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ __all__ = ["SimulationFunction"]
 
 
 class _Jacobian(ca.Callback):
-    """``(theta, J, headroom) -> (dJ/dtheta (1, n), dheadroom/dtheta (1, n))`` from the cache."""
+    """``(theta, J) -> dJ/dtheta (1, n)`` from the owner's cache."""
 
     def __init__(self, owner: SimulationFunction, name: str, opts: dict):
         ca.Callback.__init__(self)
@@ -30,10 +30,10 @@ class _Jacobian(ca.Callback):
         self.construct(name, opts)
 
     def get_n_in(self):
-        return 3
+        return 2
 
     def get_n_out(self):
-        return 2
+        return 1
 
     def get_sparsity_in(self, i):
         return ca.Sparsity.dense(self._owner.n, 1) if i == 0 else ca.Sparsity.dense(1, 1)
@@ -42,12 +42,11 @@ class _Jacobian(ca.Callback):
         return ca.Sparsity.dense(1, self._owner.n)
 
     def eval(self, arg):
-        d_cost, d_headroom = self._owner.derivatives(np.asarray(arg[0], float).ravel())
-        return [ca.DM(d_cost).T, ca.DM(d_headroom).T]
+        return [ca.DM(self._owner.derivatives(np.asarray(arg[0], float).ravel())).T]
 
 
 class SimulationFunction(ca.Callback):
-    """``theta (n,) -> (J, headroom)``: the scenario cost and soft-max headroom excess.
+    """``theta (n,) -> J``: the scenario cost of the decision vector.
 
     Parameters
     ----------
@@ -55,20 +54,24 @@ class SimulationFunction(ca.Callback):
         The unrolled scenarios (its numeric :meth:`~TuningObjective.evaluate` and
         :meth:`~TuningObjective.gradient`).
     base, mapping : arrays
-        ``gains = base + mapping @ theta`` (the decision variables are scaled gain groups).
-    term_weights : (3,) array
-        Weights of tracking, effort and smoothness in ``J``.
+        ``gains = base + mapping @ u(theta)``, ``u_j = exp(theta_j)`` where ``log[j]`` (a
+        log-gain) and ``theta_j`` otherwise (the decision variables are scaled gain groups).
+    term_weights : (4,) array
+        Weights of tracking, effort, smoothness and saturation in ``J``.
+    log : (n,) bool array, optional
+        Which variables are log-gains (none by default).
     """
 
-    def __init__(self, objective: TuningObjective, base, mapping, term_weights):
+    def __init__(self, objective: TuningObjective, base, mapping, term_weights, log=None):
         ca.Callback.__init__(self)
         self._objective = objective
         self._base = np.asarray(base, float)
         self._mapping = np.asarray(mapping, float)
         self._weights = np.asarray(term_weights, float)
         self.n = self._mapping.shape[1]
+        self._log = np.zeros(self.n, bool) if log is None else np.asarray(log, bool)
         self._values: dict[bytes, tuple[float, float, np.ndarray]] = {}
-        self._derivatives: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+        self._derivatives: dict[bytes, np.ndarray] = {}
         self.simulations = 0
         """Forward simulations run (cost only)."""
         self.gradients = 0
@@ -80,7 +83,7 @@ class SimulationFunction(ca.Callback):
         return 1
 
     def get_n_out(self):
-        return 2
+        return 1
 
     def get_sparsity_in(self, i):
         return ca.Sparsity.dense(self.n, 1)
@@ -93,8 +96,13 @@ class SimulationFunction(ca.Callback):
         """The wrapped scenarios (numeric cost and gradient of the full gain vector)."""
         return self._objective
 
+    def unscaled(self, theta) -> np.ndarray:
+        """``u(theta)``: the gain groups over their scales."""
+        theta = np.asarray(theta, float).ravel()
+        return np.where(self._log, np.exp(np.where(self._log, theta, 0.0)), theta)
+
     def gains(self, theta) -> np.ndarray:
-        return self._base + self._mapping @ np.asarray(theta, float).ravel()
+        return self._base + self._mapping @ self.unscaled(theta)
 
     def _remember(self, store: dict, key: bytes, value) -> None:
         if len(store) > 16:
@@ -102,7 +110,7 @@ class SimulationFunction(ca.Callback):
         store[key] = value
 
     def values(self, theta: np.ndarray) -> tuple[float, float, np.ndarray]:
-        """``(J, headroom, terms (3,))`` at ``theta`` (one forward simulation unless cached)."""
+        """``(J, headroom, terms (4,))`` at ``theta`` (one forward simulation unless cached)."""
         key = np.asarray(theta, float).tobytes()
         if key not in self._values:
             self.simulations += 1
@@ -111,19 +119,22 @@ class SimulationFunction(ca.Callback):
             )
         return self._values[key]
 
-    def derivatives(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(dJ/dtheta, dheadroom/dtheta)`` (one simulation with its reverse sweep)."""
+    def derivatives(self, theta: np.ndarray) -> np.ndarray:
+        """``dJ/dtheta`` (one simulation with its reverse sweep)."""
         key = np.asarray(theta, float).tobytes()
         if key not in self._derivatives:
             self.gradients += 1
-            j, h, terms, dj, dh = self._objective.gradient(self.gains(theta), self._weights)
+            j, h, terms, dj = self._objective.gradient(self.gains(theta), self._weights)
             self._remember(self._values, key, (j, h, terms))
-            self._remember(self._derivatives, key, (dj @ self._mapping, dh @ self._mapping))
+            # Chain rule through u(theta): du/dtheta = u for a log-gain, 1 otherwise.
+            u = self.unscaled(theta)
+            self._remember(
+                self._derivatives, key, (dj @ self._mapping) * np.where(self._log, u, 1.0)
+            )
         return self._derivatives[key]
 
     def eval(self, arg):
-        j, h, _ = self.values(np.asarray(arg[0], float).ravel())
-        return [j, h]
+        return [self.values(np.asarray(arg[0], float).ravel())[0]]
 
     def has_jacobian(self):
         return True

@@ -14,11 +14,15 @@ around one period accumulates, at every physics step ``t_k`` (step ``dt``):
 * effort: ``sum ((Omega_k - Omega_hover) / Omega_max)^2 dt`` over the duration;
 * smoothness: ``sum ((Omega_cmd_k - Omega_cmd_{k-1}) / Omega_max)^2`` over the steps;
 * saturation and tilt: the rotor-speed commands are clipped by the allocation to
-  ``[idle Omega_max, Omega_max]``, so the constraint is on the *headroom*: the normalised
-  excesses ``Omega_cmd/Omega_max - (1 - h)``, ``(idle + h) - Omega_cmd/Omega_max`` and
-  ``(1 - cos(tilt)) / (1 - cos(tilt_max)) - 1`` enter a Kreisselmeier-Steinhauser soft
-  maximum ``(1/rho) log sum exp(rho excess)`` (``rho = 50``), an upper bound of the
-  largest excess, one constraint per scenario and plant that must stay ``<= 0``.
+  ``[idle Omega_max, Omega_max]``; the excesses over the *headroom* ``h`` (2 %),
+  ``Omega_cmd/Omega_max - (1 - h)`` and ``(idle + h) - Omega_cmd/Omega_max`` (over ``h``,
+  so 1 is the clip), and of the tilt ``(1 - cos(tilt)) / (1 - cos(tilt_max)) - 1`` give the
+  smooth cost term ``sum max(excess, 0)^2 dt`` over the duration. The same excesses (not
+  divided by ``h``) enter a Kreisselmeier-Steinhauser soft maximum
+  ``(1/rho) log sum exp(rho excess)`` (``rho = 50``), an upper bound of the largest excess
+  per scenario and plant, reported (``<= 0``: never within 2 % of a limit) but no longer a
+  constraint: a soft maximum over thousands of instants moves its argmax from instant to
+  instant as the gains change, and ipopt stalled on it (docs/tuning.md, "Convergence").
 
 Scenarios share one length so that one unrolled Function, mapped over scenarios and
 plant parameter vectors (robust tuning, a scenario's own mismatch), evaluates them all in
@@ -54,6 +58,9 @@ __all__ = ["Scenario", "TuningObjective", "build_objective", "default_scenarios"
 _EPS = 1e-3
 _RHO = 50.0
 _HEADROOM = 0.02
+TERMS = 4
+"""Cost terms: tracking, effort, smoothness, saturation."""
+DEFAULT_TERM_WEIGHTS = (1.0, 1.0, 0.05, 1.0)
 # -O1 keeps the cold compile of the large libraries (the unrolled loop and its reverse
 # sweep) short: ~18 s for the 5 s scenarios, docs/tuning.md.
 _FLAGS = ("-O1", "-ffp-contract=off", "-shared", "-fPIC")
@@ -82,7 +89,7 @@ def _period_cost(loop: ClosedLoop, objective: str) -> ca.Function:
     layout = loop.log_layout()
     ins = [sym.sym(period.name_in(k), period.sparsity_in(k)) for k in range(period.n_in())]
     x, xc, totals, ref, gains, p, pc, wind, health, noise = ins
-    acc = sym.sym("acc", 5)  # tracking, effort, smoothness, KS sum, time
+    acc = sym.sym("acc", 6)  # tracking, effort, smoothness, saturation, KS sum, time
     scale = sym.sym("scale", 3)  # position and yaw error normalisation, tracking start (s)
     omega_max = sym.sym("omega_max", s.n_rotors)
     hover = sym.sym("hover", s.n_rotors)
@@ -93,9 +100,8 @@ def _period_cost(loop: ClosedLoop, objective: str) -> ca.Function:
     command = log[layout["omega_cmd"], :] / omega_max
     speed = (state[12:, :] if loop.motors else log[layout["omega_cmd"], :]) / omega_max
     hover_fraction = hover / omega_max
-    tracking, effort, ks, t = acc[0], acc[1], acc[3], acc[4]
+    tracking, effort, smooth, saturation, ks, t = (acc[k] for k in range(6))
     previous = xc[state_slices(s.n_rotors)["omega_cmd"]] / omega_max
-    smooth = acc[2]
     tilt_cos_limit = 1 - ca.cos(max_tilt)
     for k in range(loop.steps):
         t = t + loop.dt
@@ -123,7 +129,11 @@ def _period_cost(loop: ClosedLoop, objective: str) -> ca.Function:
             command[:, k] - (1 - _HEADROOM), (idle + _HEADROOM) - command[:, k], tilt
         )
         ks = ks + ca.sum1(ca.exp(_RHO * excess))
-    acc_next = ca.vertcat(tracking, effort, smooth, ks, t)
+        # The smooth saturation term: rotor excesses in units of the headroom (1 = at the
+        # allocation's clip), the tilt's as it is; squared above 0 (C1 in the gains).
+        scaled = ca.vertcat(excess[: 2 * s.n_rotors] / _HEADROOM, tilt)
+        saturation = saturation + ca.sumsqr(ca.fmax(scaled, 0)) * loop.dt
+    acc_next = ca.vertcat(tracking, effort, smooth, saturation, ks, t)
     return ca.Function(
         "tuning_period",
         [x, xc, totals, acc, ref, gains, p, pc, wind, health, noise, scale, omega_max, hover],
@@ -144,10 +154,12 @@ class TuningObjective:
     """
 
     terms: ca.Function
-    """``gains (n_g,) -> (tracking, effort, smoothness) (3,)``: weighted sums over scenarios
-    and plants, each term averaged over the plants."""
+    """``gains (n_g,) -> (tracking, effort, smoothness, saturation) (4,)``: weighted sums
+    over scenarios and plants, each term averaged over the plants."""
     excess: ca.Function
-    """``gains -> (n_scenarios * n_plants,)`` soft-max constraint excesses, ``<= 0`` wanted."""
+    """``gains -> (n_scenarios * n_plants,)`` soft-max headroom / tilt excesses (``<= 0``: the
+    rotor commands kept 2 % from their limits and the tilt within ``max_tilt``); reported,
+    not constrained."""
     labels: tuple[str, ...]
     """Label of each entry of :attr:`excess`."""
     closed_loop: ClosedLoop = field(repr=False)
@@ -155,10 +167,10 @@ class TuningObjective:
     periods: int
     plants: np.ndarray = field(repr=False)
     cost: ca.Function = field(repr=False, default=None)
-    """``(gains, term_weights (3,), *data) -> (J, headroom, terms (3,))`` with
+    """``(gains, term_weights (4,), *data) -> (J, headroom, terms (4,))`` with
     ``J = terms . term_weights`` and ``headroom`` the soft maximum of all excesses."""
     cost_gradient: ca.Function = field(repr=False, default=None)
-    """Same inputs ``-> (J, headroom, terms, dJ/dgains (1, n_g), dheadroom/dgains (1, n_g))``."""
+    """Same inputs ``-> (J, headroom, terms, dJ/dgains (1, n_g))``."""
     data: tuple = field(repr=False, default=())
     """The numeric inputs after the gains and term weights (plants, states, references...)."""
     compiled: bool = False
@@ -166,13 +178,13 @@ class TuningObjective:
     build_times: dict = field(default_factory=dict)
     """Seconds spent building and compiling (``build``, ``compile_cost``, ``compile_gradient``)."""
 
-    def evaluate(self, gains, term_weights=(1.0, 1.0, 0.05)) -> tuple[float, float, np.ndarray]:
-        """``(J, headroom soft-max, terms (3,))`` at the gain vector ``gains``."""
+    def evaluate(self, gains, term_weights=DEFAULT_TERM_WEIGHTS) -> tuple[float, float, np.ndarray]:
+        """``(J, headroom soft-max, terms (4,))`` at the gain vector ``gains``."""
         out = self.cost(np.asarray(gains, float), np.asarray(term_weights, float), *self.data)
         return float(out[0]), float(out[1]), np.asarray(out[2], float).ravel()
 
-    def gradient(self, gains, term_weights=(1.0, 1.0, 0.05)):
-        """``(J, headroom, terms, dJ/dgains (n_g,), dheadroom/dgains (n_g,))``."""
+    def gradient(self, gains, term_weights=DEFAULT_TERM_WEIGHTS):
+        """``(J, headroom, terms, dJ/dgains (n_g,))``."""
         out = self.cost_gradient(
             np.asarray(gains, float), np.asarray(term_weights, float), *self.data
         )
@@ -181,7 +193,6 @@ class TuningObjective:
             float(out[1]),
             np.asarray(out[2], float).ravel(),
             np.asarray(out[3], float).ravel(),
-            np.asarray(out[4], float).ravel(),
         )
 
 
@@ -272,7 +283,7 @@ def build_objective(
         x_start,
         xc_start,
         ca.DM.zeros(2),
-        ca.DM.zeros(5),
+        ca.DM.zeros(6),
         ref,
         g,
         p,
@@ -286,7 +297,8 @@ def build_objective(
     )
     acc = out[3][:, -1]
     total = periods * loop.period_time
-    values = ca.vertcat(acc[0] / total, acc[1] / total, acc[2], ca.log(acc[3]) / _RHO)
+    values = ca.vertcat(acc[0] / total, acc[1] / total, acc[2], acc[3] / total)
+    values = ca.vertcat(values, ca.log(acc[4]) / _RHO)
     one = ca.Function(
         "scenario", [g, p, pc, x_start, xc_start, ref, wind, scale, w_max, w_hover], [values]
     )
@@ -315,11 +327,11 @@ def build_objective(
     d_x0 = ca.MX.sym("x0s", *all_x0.shape)
     d_xc0 = ca.MX.sym("xc0s", *all_xc0.shape)
     d_w = ca.MX.sym("weights", m)
-    term_weights = ca.MX.sym("term_weights", 3)
+    term_weights = ca.MX.sym("term_weights", TERMS)
     res = mapped(g, d_p, d_pc, d_x0, d_xc0, d_ref, d_wind, d_scale, w_max, w_hover)
-    sums = res[0:3, :] @ d_w
+    sums = res[0:TERMS, :] @ d_w
     j = ca.dot(sums, term_weights)
-    headroom = ca.logsumexp(res[3, :].T * _RHO) / _RHO
+    headroom = ca.logsumexp(res[TERMS, :].T * _RHO) / _RHO
     inputs = [g, term_weights, d_p, d_pc, d_x0, d_xc0, d_ref, d_wind, d_scale, w_max]
     inputs += [w_hover, d_w]
     names = ["gains", "term_weights", "plants", "p_ctrl", "x0", "xc0", "refs", "winds"]
@@ -327,13 +339,15 @@ def build_objective(
     cost = ca.Function(
         "tuning_cost", inputs, [j, headroom, sums], names, ["J", "headroom", "terms"]
     )
-    jac = ca.jacobian(ca.vertcat(j, headroom), g)
+    # One adjoint seed (the cost only): the headroom soft maximum is reported, not
+    # constrained, so its gradient is not needed; a second seed doubled the generated code
+    # and the reverse sweep (docs/tuning.md, "Speed").
     cost_gradient = ca.Function(
         "tuning_cost_grad",
         inputs,
-        [j, headroom, sums, jac[0, :], jac[1, :]],
+        [j, headroom, sums, ca.jacobian(j, g)],
         names,
-        ["J", "headroom", "terms", "dJ", "dheadroom"],
+        ["J", "headroom", "terms", "dJ"],
     )
     times = {"build": _time.perf_counter() - began}
     compiled = False
@@ -358,11 +372,11 @@ def build_objective(
         ca.DM(omega_max),
         ca.DM(hover),
     )
-    terms = results[0:3, :] @ ca.DM(weights)
+    terms = results[0:TERMS, :] @ ca.DM(weights)
     labels = tuple(f"headroom {sc.name} (plant {j})" for sc in scenarios for j in range(k_plants))
     return TuningObjective(
         terms=ca.Function("terms", [g], [terms], ["gains"], ["terms"]),
-        excess=ca.Function("excess", [g], [results[3, :].T], ["gains"], ["excess"]),
+        excess=ca.Function("excess", [g], [results[TERMS, :].T], ["gains"], ["excess"]),
         labels=labels,
         closed_loop=loop,
         scenarios=scenarios,

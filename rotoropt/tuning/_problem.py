@@ -1,12 +1,11 @@
 """The NLP of :func:`rotoropt.tune_pid`: decision variables, cost and constraints.
 
-Decision variables are groups of gains (:func:`decision_groups`), each scaled by its
-initial value; :func:`tuning_problem` builds the scenario cost
-(:mod:`rotoropt.tuning._objective`, wrapped for ipopt by
-:class:`rotoropt.tuning._function.SimulationFunction`), the rotor-speed headroom / tilt
-constraint and the ``|S_ii(j w)| <= Ms_max`` constraints of every actuator channel broken at
-the plant input with the whole cascade closed (:mod:`rotoropt.pid._margins_input`) as CasADi
-Functions of the scaled gains.
+Decision variables are groups of gains (:func:`decision_groups`), log-gains over their
+initial values (the D terms, 0 by default, scaled linearly); :func:`tuning_problem` builds
+the scenario cost (:mod:`rotoropt.tuning._objective`, wrapped for ipopt by
+:class:`rotoropt.tuning._function.SimulationFunction`) and the ``|S_ii(j w)| <= Ms_max``
+constraints of every actuator channel broken at the plant input with the whole cascade
+closed (:mod:`rotoropt.pid._margins_input`) as CasADi Functions of the decision vector.
 """
 
 from __future__ import annotations
@@ -23,7 +22,8 @@ from rotoropt.pid._gains import GAIN_NAMES, PidGains, gain_layout
 from rotoropt.pid._margins import hover_channels
 from rotoropt.pid._margins_input import input_sensitivity_function
 from rotoropt.tuning._function import SimulationFunction
-from rotoropt.tuning._objective import Scenario, build_objective, dispersions
+from rotoropt.tuning._objective import build_objective, dispersions
+from rotoropt.tuning._options import TuningOptions
 
 __all__ = ["Problem", "decision_groups", "tuning_problem"]
 
@@ -62,58 +62,64 @@ def decision_groups(
 
 @dataclass(frozen=True)
 class Problem:
-    """The tuning NLP over the scaled decision vector ``theta`` (gains = base + mapping theta)."""
+    """The tuning NLP over the decision vector ``theta``: ``gains = base + mapping u(theta)``,
+    ``u_j = exp(theta_j)`` for a log-gain (``log[j]``), ``theta_j`` otherwise."""
 
     groups: tuple[tuple[str, ...], ...]
-    mapping: np.ndarray  # (n_gains, n_theta): gains = base + mapping @ theta
+    mapping: np.ndarray  # (n_gains, n_theta)
     base: np.ndarray
     lower: np.ndarray
     upper: np.ndarray
     cost: ca.Function  # theta -> J
-    simulation: SimulationFunction  # theta -> (J, headroom), numeric, cached
-    constraint: ca.Function  # theta -> g
+    simulation: SimulationFunction  # theta -> J, numeric, cached
+    constraint: ca.Function | None  # theta -> |S_in| on the grid; None without ms_max
     upper_g: np.ndarray
     labels: tuple[str, ...]
     channels: tuple
     system: object
-    weights: tuple[float, float]
-    constraint_ms: ca.Function | None = None  # theta -> |S_in| on the grid (no simulation)
+    options: TuningOptions
+    log: np.ndarray  # (n_theta,) bool
+
+    @property
+    def weights(self) -> tuple[float, ...]:
+        """Weights of effort, smoothness and saturation (tracking has weight 1)."""
+        return self.options.term_weights[1:]
+
+    @property
+    def constraint_ms(self) -> ca.Function | None:
+        """``theta -> |S_in|`` on the frequency grid (no simulation), or None."""
+        return self.constraint
 
     def gains(self, theta) -> np.ndarray:
-        return self.base + self.mapping @ np.asarray(theta, float)
+        return self.simulation.gains(theta)
 
     def theta_of(self, gains: PidGains) -> np.ndarray:
         """The decision vector closest to ``gains`` (least squares), clipped to the bounds."""
-        theta = np.linalg.lstsq(self.mapping, gains.vector() - self.base, rcond=None)[0]
+        u = np.linalg.lstsq(self.mapping, gains.vector() - self.base, rcond=None)[0]
+        theta = np.where(self.log, np.log(np.maximum(u, 1e-300)), u)
         return np.clip(theta, self.lower, self.upper)
 
 
 def tuning_problem(
-    model: Model,
-    initial: PidGains,
-    *,
-    objective: str = "itae",
-    ms_max: float | None = 1.7,
-    robust: bool = False,
-    symmetric: bool = True,
-    filters: bool = False,
-    scenarios: tuple[Scenario, ...] | None = None,
-    duration: float = 5.0,
-    dt: float = 2e-3,
-    motors: bool = True,
-    effort_weight: float = 1.0,
-    smoothness_weight: float = 0.05,
-    bound_factor: float = 5.0,
-    ms_points: int = 200,
-    compile: bool = False,
+    model: Model, initial: PidGains, options: TuningOptions | None = None, **overrides
 ) -> Problem:
-    """The NLP of :func:`tune_pid` (cost and constraints as Functions of the scaled gains)."""
+    """The NLP of :func:`tune_pid` (cost and constraints as Functions of ``theta``).
+
+    ``options`` (:class:`TuningOptions`, the defaults if None) with ``overrides`` by name.
+    Gains with a positive default are log-gains ``theta = log(g / g_default)`` bounded to
+    ``+-log(bound_factor)`` (and the layout bounds): a factor of 2 up or down is the same
+    step, so the variables are scaled alike whatever the gain's magnitude; gains whose
+    default is 0 (the D terms) are ``g / scale`` in ``[0, 4]``.
+    """
+    options = (options or TuningOptions()).with_overrides(**overrides)
     layout = gain_layout()
-    groups = decision_groups(symmetric=symmetric, filters=filters)
+    groups = decision_groups(symmetric=options.symmetric, filters=options.filters)
     values = initial.vector()
     mapping = np.zeros((len(GAIN_NAMES), len(groups)))
     base = values.copy()
     lower, upper = np.zeros(len(groups)), np.zeros(len(groups))
+    log = np.zeros(len(groups), bool)
+    factor = options.bound_factor
     for j, group in enumerate(groups):
         k = [layout.index(name) for name in group]
         start = float(np.mean(values[k]))
@@ -121,44 +127,46 @@ def tuning_problem(
         scale = start if start > 0 else _ZERO_SCALE.get(term, 1.0)
         base[k] = 0.0
         mapping[k, j] = scale
-        lo = max(layout.lower[k].max(), start / bound_factor if start > 0 else 0.0)
-        hi = min(layout.upper[k].min(), start * bound_factor if start > 0 else 4 * scale)
-        lower[j], upper[j] = lo / scale, hi / scale
-    plants = dispersions(model) if robust else None
+        lo = max(layout.lower[k].max(), start / factor if start > 0 else 0.0)
+        hi = min(layout.upper[k].min(), start * factor if start > 0 else 4 * scale)
+        if start > 0:
+            log[j] = True
+            lower[j], upper[j] = np.log(lo / scale), np.log(hi / scale)
+        else:
+            lower[j], upper[j] = lo / scale, hi / scale
+    plants = dispersions(model) if options.robust else None
     built = build_objective(
         model,
         initial,
-        scenarios=scenarios,
-        duration=duration,
-        dt=dt,
-        motors=motors,
-        objective=objective,
+        scenarios=options.scenarios,
+        duration=options.duration,
+        dt=options.dt,
+        motors=options.motors,
+        objective=options.objective,
         plants=plants,
-        compile=compile,
+        compile=options.compile,
     )
-    simulation = SimulationFunction(built, base, mapping, (1.0, effort_weight, smoothness_weight))
+    simulation = SimulationFunction(built, base, mapping, options.term_weights, log)
     theta = ca.MX.sym("theta", len(groups))
-    gains = ca.DM(base) + ca.DM(mapping) @ theta
-    simulated = simulation(theta)
-    cost = ca.Function("cost", [theta], [simulated[0]])
+    cost = ca.Function("cost", [theta], [simulation(theta)])
+    # The Ms constraints as one SX Function of theta (the gain mapping inlined), so that
+    # ipopt's constraint Jacobian is an SX Jacobian of 16 columns, not a forward sweep of
+    # the gains' Function through an MX call: 0.12 s -> a few ms per iteration.
+    theta_sx = ca.SX.sym("theta", len(groups))
+    unscaled = ca.vertcat(
+        *[ca.exp(theta_sx[j]) if log[j] else theta_sx[j] for j in range(len(groups))]
+    )
+    gains = ca.DM(base) + ca.DM(mapping) @ unscaled
     system = linearize(model, trim(model), inputs="wrench")
-    lag = _motor_lag(model, values) if motors else 0.0
+    lag = _motor_lag(model, values) if options.motors else 0.0
     channels = hover_channels(system, initial, motor_lag=lag)
-    # One soft-max over all scenarios and plants: one row, computed in the same reverse
-    # sweep as the cost's gradient.
-    g_parts, g_upper = [simulated[1]], [np.zeros(1)]
-    labels = ("rotor-speed headroom / tilt soft-max excess (all scenarios)",)
-    ms_function = None
-    if ms_max is not None:
-        if not ms_max > 1:
-            raise ValueError(f"ms_max = {ms_max!r}: the sensitivity peak is at least 1; use > 1")
-        sensitivity, s_labels, _ = input_sensitivity_function(
-            channels, system, len(GAIN_NAMES), points=ms_points
+    constraint, g_upper, labels = None, np.zeros(0), ()
+    if options.ms_max is not None:
+        sensitivity, labels, _ = input_sensitivity_function(
+            channels, system, len(GAIN_NAMES), points=options.ms_points
         )
-        g_parts.append(sensitivity(gains))
-        ms_function = ca.Function("ms", [theta], [sensitivity(gains)])
-        g_upper.append(np.full(len(s_labels), float(ms_max) / _MS_SAFETY))
-        labels = labels + s_labels
+        constraint = ca.Function("ms", [theta_sx], [sensitivity(gains)])
+        g_upper = np.full(len(labels), float(options.ms_max) / _MS_SAFETY)
     return Problem(
         groups,
         mapping,
@@ -167,13 +175,13 @@ def tuning_problem(
         upper,
         cost,
         simulation,
-        ca.Function("constraint", [theta], [ca.vertcat(*g_parts)]),
-        np.concatenate(g_upper),
+        constraint,
+        g_upper,
         tuple(labels),
         channels,
         system,
-        (effort_weight, smoothness_weight),
-        ms_function,
+        options,
+        log,
     )
 
 

@@ -7,12 +7,12 @@ with its velocity and acceleration feed-forward), optionally with a gust, a cons
 wind and a plant that differs from the controller's model (``mismatch``, applied to the
 plant parameter vector only). The tracking error counts from ``track_after`` on.
 
-The default scenarios (:func:`default_scenarios`) are the issue's steps north, east and up,
-a yaw step and a gust in hover, plus two scenarios of what users fly: a 1 m circle at
+The default scenarios (:func:`default_scenarios`) are a diagonal step, a vertical step with
+a yaw step, a gust in a steady wind, and two scenarios of what users fly: a 1 m circle at
 0.2 Hz and the same circle with a plant 20 % heavier than the controller's model. A
 set-point-only objective drives the integral gains to zero on these integrating plants
-(docs/tuning.md, "Off-objective checks"); the mass error is a steady load that only
-integral action removes.
+(docs/tuning.md, "Off-objective checks"); the mass error and the wind are steady loads that
+only integral action removes.
 """
 
 from __future__ import annotations
@@ -100,41 +100,42 @@ class Scenario:
 
 
 # The tracking scenarios: a 1 m circle at 0.2 Hz, started at the origin (centre 1 m south),
-# its rate ramped in over 1 s; the error counts after the ramp. Without drag (the
-# comparison study's acceptance case) the PID with its jerk feed-forward lags by about a
+# its rate ramped in over 1 s; the error counts after the ramp. With the preset's drag (and
+# the PID's drag feed-forward) and its jerk feed-forward the PID lags by about a
 # millimetre, so the error is normalised by 2 cm: a 1 mm lag costs about as much as a
 # step's transient (~0.1), and a velocity D term on the measurement, which fights the
-# acceleration feed-forward, does not pay. With drag and a 20 % heavier plant the error is
+# acceleration feed-forward, does not pay. With a 20 % heavier plant the error is
 # a steady load (tens of mm with the default integral gains), normalised by 0.25 m so that
 # it rewards integral action without swamping the steps.
 _CIRCLE = dict(radius=1.0, period=5.0, center=(-1.0, 0.0, 0.0), ramp=1.0)
 _TRACK_SCALE = 0.02
 _LOAD_SCALE = 0.25
-# Hover in a constant wind from t = 0: through the rotor drag a steady horizontal force,
-# which only the velocity integrators remove (the mass error loads the vertical one).
+# Hover in a constant wind from t = 0 (through the rotor drag a steady horizontal force,
+# which only the velocity integrators remove) with a (1 - cos) gust on top.
 _WIND = (2.0, 2.0, 0.0)
+_GUST = dict(amplitude=(2.0, 3.0, 0.0), start=0.5, duration=1.0)
 
 
 def default_scenarios() -> tuple[Scenario, ...]:
-    """Steps of 1 m north, east and up, a 90 deg yaw step, a gust in hover; a 1 m circle at
-    0.2 Hz without drag; the same circle with drag and a plant 20 % heavier than the
-    controller's model."""
+    """Five scenarios (docs/tuning.md), all with the preset's own aerodynamics: a 1 m step
+    north-east; a 1 m step up with a 90 deg yaw step; a gust in a steady wind; a 1 m circle
+    at 0.2 Hz; the same circle with a plant 20 % heavier than the controller's model.
+
+    The eight of the previous objective (steps north, east, up and in yaw, a gust, a steady
+    wind, the two circles) flown in five: with roll = pitch and north = east tied the
+    diagonal step asks both horizontal axes at once, the vertical and yaw loops barely
+    couple, and the gust and the steady wind load the same loops.
+    """
     path = circle(
         _CIRCLE["radius"], _CIRCLE["period"], center=_CIRCLE["center"], ramp=_CIRCLE["ramp"]
     )
+    diagonal = 1.0 / math.sqrt(2.0)
+    gust = Gust(_GUST["amplitude"], start=_GUST["start"], duration=_GUST["duration"])
     return (
-        Scenario("step north", target=(1.0, 0.0, 0.0)),
-        Scenario("step east", target=(0.0, 1.0, 0.0)),
-        Scenario("step up", target=(0.0, 0.0, -1.0)),
-        Scenario("yaw step", yaw=math.pi / 2),
-        Scenario("gust", gust=Gust((2.0, 3.0, 0.0), start=0.5, duration=1.0), weight=2.0),
-        Scenario(
-            "circle",
-            reference=path,
-            aero=False,
-            track_after=_CIRCLE["ramp"],
-            scale=_TRACK_SCALE,
-        ),
+        Scenario("step north-east", target=(diagonal, diagonal, 0.0)),
+        Scenario("step up and yaw", target=(0.0, 0.0, -1.0), yaw=math.pi / 2),
+        Scenario("gust in steady wind", gust=gust, wind=_WIND, scale=_LOAD_SCALE),
+        Scenario("circle", reference=path, track_after=_CIRCLE["ramp"], scale=_TRACK_SCALE),
         Scenario(
             "circle, mass +20 %",
             reference=path,
@@ -142,7 +143,6 @@ def default_scenarios() -> tuple[Scenario, ...]:
             track_after=_CIRCLE["ramp"],
             scale=_LOAD_SCALE,
         ),
-        Scenario("steady wind", wind=_WIND, scale=_LOAD_SCALE),
     )
 
 

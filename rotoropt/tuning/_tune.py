@@ -1,16 +1,18 @@
 """``tune_pid``: the cascaded PID's gains by gradient-based optimisation on the closed loop.
 
 Decision variables are groups of gains (one group per loop and term; with
-``symmetric=True`` roll = pitch and north = east share a group), scaled by their
-default values so that every variable is about 1. The cost is
+``symmetric=True`` roll = pitch and north = east share a group), as log-gains over their
+default values (the D terms, 0 by default, linearly scaled). The cost is
 
 .. math:: J = \\sum_s w_s \\,\\mathrm{ITAE}_s + w_e\\,\\mathrm{effort} + w_d\\,\\mathrm{smoothness}
+   + w_s\\,\\mathrm{saturation}
 
 over the scenarios of :mod:`rotoropt.tuning._scenarios` (averaged over plants when
-robust), subject to the rotor-speed headroom and tilt soft-max constraints of every
-scenario and plant and to ``|S_ii(j w)| <= Ms_max`` for every actuator channel ``i`` broken
-at the plant input with all other loops closed, on a frequency grid
-(:mod:`rotoropt.pid._margins_input`). ipopt solves it with CasADi's exact gradients.
+robust), the saturation term a smooth penalty of the rotor-headroom and tilt excesses,
+subject to ``|S_ii(j w)| <= Ms_max`` for every actuator channel ``i`` broken at the plant
+input with all other loops closed, on a frequency grid (:mod:`rotoropt.pid._margins_input`).
+ipopt solves it with CasADi's exact gradients. The settings are one
+:class:`TuningOptions`.
 """
 
 from __future__ import annotations
@@ -21,6 +23,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from rotoropt.model._model import Model
 from rotoropt.pid._gains import PidGains, default_gains
 from rotoropt.pid._gains_file import save_gains
@@ -28,12 +32,15 @@ from rotoropt.pid._margins import LoopMargins, loop_margins
 from rotoropt.pid._margins_input import InputMargins, input_margins
 from rotoropt.sim._setup import resolve_model
 from rotoropt.tuning._nlp import Progress, minimise
-from rotoropt.tuning._objective import Scenario
+from rotoropt.tuning._options import TuningOptions
 from rotoropt.tuning._problem import decision_groups, tuning_problem
 from rotoropt.vehicle._parts import Vehicle
 
-__all__ = ["TuningResult", "decision_groups", "tune_pid", "tuning_problem"]
-# decision_groups and tuning_problem live in _tuning_problem (re-exported).
+__all__ = ["TuningOptions", "TuningResult", "decision_groups", "tune_pid", "tuning_problem"]
+# decision_groups and tuning_problem live in _tuning_problem, TuningOptions in
+# tuning/_options (re-exported).
+
+TERM_NAMES = ("tracking", "effort", "smoothness", "saturation")
 
 
 @dataclass(frozen=True)
@@ -79,6 +86,16 @@ class TuningResult:
     decision_names: tuple[str, ...]
     """One label per decision variable (the tied gains joined by ``=``)."""
     options: dict = field(default_factory=dict)
+    """The :class:`TuningOptions` used (JSON-ready) and the vehicle's name."""
+    terms: dict = field(default_factory=dict)
+    """Cost terms at the tuned gains: ``tracking``, ``effort``, ``smoothness``,
+    ``saturation`` (unweighted)."""
+    initial_terms: dict = field(default_factory=dict)
+    headroom: float = 0.0
+    """Soft maximum of the rotor-headroom / tilt excesses over all scenarios, tuned (<= 0:
+    no rotor command within 2 % of its limit and the tilt within ``max_tilt``); reported,
+    the cost's saturation term penalises it."""
+    initial_headroom: float = 0.0
 
     def save(self, path: str | Path) -> Path:
         """Write the tuned gains as the TOML file ``rotoropt fly --gains`` reads."""
@@ -115,147 +132,69 @@ class TuningResult:
             "iterations": self.iterations,
             "history": [[h.iteration, h.cost, h.violation, h.elapsed] for h in self.history],
             "options": self.options,
+            "terms": self.terms,
+            "initial_terms": self.initial_terms,
+            "headroom": self.headroom,
+            "initial_headroom": self.initial_headroom,
         }
-
-
-def _check_arguments(objective, ms_max, duration, dt, max_iter, multi_start, bound_factor):
-    """Refuse bad settings before the (tens of seconds of) compiling starts."""
-    from rotoropt._util.checks import choice, positive, whole
-
-    choice(objective, "objective", ("itae", "ise"))
-    if ms_max is not None and not (positive(ms_max, "ms_max") > 1):
-        raise ValueError(f"ms_max = {ms_max!r}: the sensitivity peak is at least 1; use > 1")
-    positive(duration, "duration", unit="s")
-    positive(dt, "dt", unit="s")
-    if dt >= duration:
-        raise ValueError(f"dt = {dt!r} s: must be shorter than the duration {duration!r} s")
-    whole(max_iter, "max_iter")
-    whole(multi_start, "multi_start")
-    if not positive(bound_factor, "bound_factor") > 1:
-        raise ValueError(f"bound_factor = {bound_factor!r}: must be > 1 (gains move in [g/f, g f])")
 
 
 def tune_pid(
     vehicle: Vehicle | Model | str | Path,
+    options: TuningOptions | None = None,
     *,
-    objective: str = "itae",
-    ms_max: float | None = 1.7,
-    robust: bool = False,
-    symmetric: bool = True,
-    filters: bool = False,
     initial: PidGains | None = None,
-    scenarios: tuple[Scenario, ...] | None = None,
-    duration: float = 5.0,
-    dt: float = 2e-3,
-    motors: bool = True,
-    effort_weight: float = 1.0,
-    smoothness_weight: float = 0.05,
-    bound_factor: float = 5.0,
-    ms_points: int = 200,
-    max_iter: int = 40,
-    multi_start: int = 1,
-    seed: int = 0,
-    compile: bool = True,
-    solver_options: dict | None = None,
     progress: Callable[[Progress], None] | None = None,
+    **overrides,
 ) -> TuningResult:
     """Tune the cascaded PID of ``vehicle`` on its nonlinear closed loop.
 
     Parameters
     ----------
     vehicle : Vehicle, Model, preset name or path
-    objective : {"itae", "ise"}
-        Time-weighted absolute or squared tracking error.
-    ms_max : float or None
-        Bound on the peak sensitivity ``max |S_ii|`` of every actuator channel broken at the
-        plant input with the whole cascade closed, at the hover linearisation; None: no bound.
-    robust : bool
-        Fly every scenario on the nominal plant and on mass and inertia +-20 % and kT -10 %
-        (the controller keeps the nominal model) and average the cost over them.
-    symmetric : bool
-        roll = pitch and north = east gains.
-    filters : bool
-        Also tune the derivative filter time constants.
+    options : TuningOptions, optional
+        The settings (:class:`TuningOptions`: objective, ``ms_max``, ``robust``,
+        ``symmetric``, ``filters``, ``scenarios``, ``duration``, ``dt``, ``motors``, the term
+        weights, ``bound_factor``, ``ms_points``, ``max_iter``, ``tol``, ``multi_start``,
+        ``seed``, ``compile``, ``solver_options``); its defaults if None.
     initial : PidGains, optional
-        Initial guess (and rates); :func:`rotoropt.default_gains` by default.
-    scenarios : tuple of Scenario, optional
-        :func:`rotoropt.tuning._scenarios.default_scenarios` by default: steps north, east
-        and up, a yaw step, a gust, a 1 m circle at 0.2 Hz without drag, the same circle on
-        a plant 20 % heavier, hover in a steady 2.8 m/s wind (docs/tuning.md).
-    duration, dt : float, s
-        Scenario length and physics step (RK4, 500 Hz by default).
-    motors : bool
-        Motor dynamics in the plant.
-    effort_weight, smoothness_weight : float
-        Weights of the control-effort and smoothness terms.
-    bound_factor : float
-        Each gain may move within ``[default / f, default * f]`` (and its layout bounds).
-    max_iter, multi_start, seed
-        ipopt iterations per start, number of starts, seed of the extra starts.
-    compile : bool
-        Compile the scenario cost and its reverse-mode gradient to C once
-        (:func:`rotoropt._util.codegen.compile_function`, ~20 s, cached on disk by the code's
-        hash, so later runs only load them); otherwise the CasADi virtual machines run them.
-    solver_options : dict, optional
-        Extra ipopt options (``"ipopt.<name>"`` keys) over those of :func:`minimise`.
+        Initial guess (and rates); :func:`rotoropt.default_gains` at ``dt`` by default.
     progress : callable, optional
         Receives a :class:`Progress` per iteration (the library never prints).
+    **overrides
+        Any field of :class:`TuningOptions` by name, over ``options`` (``tune_pid(v,
+        max_iter=20)``); an unknown name raises TypeError, a bad value ValueError, before
+        any work starts.
 
     Returns
     -------
     TuningResult
-        If the constraints cannot be met, ``success`` is False, ``gains`` are the best feasible
-        gains seen (or the initial ones) and ``message`` names the constraint and the excess.
+        ``converged`` and ``status`` say whether ipopt converged; if the Ms constraints
+        cannot be met, ``success`` is False, ``gains`` are the best feasible gains seen (or
+        the initial ones) and ``message`` names the constraint and the excess.
     """
     began = time.perf_counter()
-    _check_arguments(objective, ms_max, duration, dt, max_iter, multi_start, bound_factor)
+    options = (options or TuningOptions()).with_overrides(**overrides)
     model = resolve_model(vehicle)
-    initial = default_gains(model, dt=dt) if initial is None else initial
-    problem = tuning_problem(
-        model,
-        initial,
-        objective=objective,
-        ms_max=ms_max,
-        robust=robust,
-        symmetric=symmetric,
-        filters=filters,
-        scenarios=scenarios,
-        duration=duration,
-        dt=dt,
-        motors=motors,
-        effort_weight=effort_weight,
-        smoothness_weight=smoothness_weight,
-        bound_factor=bound_factor,
-        ms_points=ms_points,
-        compile=compile,
-    )
+    initial = default_gains(model, dt=options.dt) if initial is None else initial
+    problem = tuning_problem(model, initial, options)
     theta0 = problem.theta_of(initial)
-    # Gains that already exceed the headroom/tilt limits (a high thrust-to-weight vehicle
-    # overshooting max_tilt in a step, say) get the defaults' own excess as the bound:
-    # the tuned gains may not be worse than the defaults, and the message says so.
-    upper_g, note = problem.upper_g.copy(), ""
-    excess0 = problem.simulation.values(theta0)[1]
-    if excess0 > 0:
-        upper_g[0] = excess0
-        note = (
-            f" (the initial gains exceed the headroom/tilt limits by {excess0:.3g}; that "
-            "excess was the bound)"
-        )
-    options = {"ipopt.limited_memory_max_history": 30}
-    options.update(solver_options or {})
+    solver = {"ipopt.limited_memory_max_history": 30, **options.ipopt_options}
+    solver.update(options.solver_options or {})
     solution = minimise(
         problem.cost,
         theta0,
         problem.lower,
         problem.upper,
         constraint=problem.constraint,
-        constraint_upper=upper_g,
+        constraint_upper=problem.upper_g,
         labels=problem.labels,
         progress=progress,
-        max_iter=max_iter,
-        multi_start=multi_start,
-        seed=seed,
-        solver_options=options,
+        max_iter=options.max_iter,
+        tol=options.tol,
+        multi_start=options.multi_start,
+        seed=options.seed,
+        solver_options=solver,
     )
     tuned = PidGains.from_vector(
         problem.gains(solution.x), outer_rate=initial.outer_rate, inner_rate=initial.inner_rate
@@ -268,6 +207,10 @@ def tune_pid(
         before = loop_margins(problem.channels, problem.system, initial.vector())
     at_input, disk = input_margins(problem.channels, problem.system, tuned.vector())
     at_input0, disk0 = input_margins(problem.channels, problem.system, initial.vector())
+    _, headroom, terms = problem.simulation.values(
+        np.clip(solution.x, problem.lower, problem.upper)
+    )
+    _, headroom0, terms0 = problem.simulation.values(theta0)
     return TuningResult(
         gains=tuned,
         initial_gains=initial,
@@ -277,7 +220,7 @@ def tune_pid(
         converged=solution.converged,
         status=solution.status,
         feasible=solution.feasible,
-        message=solution.message + note,
+        message=solution.message,
         history=solution.history,
         margins=margins,
         initial_margins=before,
@@ -289,17 +232,9 @@ def tune_pid(
         solve_time=solution.wall_time,
         iterations=solution.iterations,
         decision_names=tuple("=".join(g) for g in problem.groups),
-        options={
-            "vehicle": model.vehicle.name,
-            "objective": objective,
-            "ms_max": ms_max,
-            "robust": robust,
-            "symmetric": symmetric,
-            "filters": filters,
-            "duration": duration,
-            "dt": dt,
-            "motors": motors,
-            "effort_weight": effort_weight,
-            "smoothness_weight": smoothness_weight,
-        },
+        options={"vehicle": model.vehicle.name, **options.to_dict()},
+        terms=dict(zip(TERM_NAMES, map(float, terms), strict=True)),
+        initial_terms=dict(zip(TERM_NAMES, map(float, terms0), strict=True)),
+        headroom=float(headroom),
+        initial_headroom=float(headroom0),
     )
