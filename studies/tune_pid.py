@@ -103,28 +103,19 @@ def checks(name: str, scale: float) -> list[tuple]:
     # The PID-vs-MPC study's figure-eight: 13.7 m/s^2 sideways at the turns, twice what the
     # 35 deg tilt limit allows.
     eight = rotoropt.references.figure_eight(1.0, 2.4, center=CENTER)
+    fast = rotoropt.references.circle(1.0, 2.6, center=CENTER)
     out = [
         ("circle 0.2 Hz, no drag", calm, circle, 15, None, 5, "rmse_mm"),
         ("2 m step", vehicle, step, 6, None, 3, "settling_s"),
         ("circle, mass +20 %", vehicle, circle, 15, heavy, 5, "rmse_mm"),
-        ("circle 2.6 s", vehicle, rotoropt.references.circle(1.0, 2.6, center=CENTER), 10.4, None, 2.6,
-         "rmse_mm"),
+        ("circle 2.6 s", vehicle, fast, 10.4, None, 2.6, "rmse_mm"),
         ("figure-eight at the tilt limit", vehicle, eight, 9.6, None, 2.4, "rmse_mm"),
         ("2 m step, inertia +20 %", vehicle, step, 6, inertia, 3, "settling_s"),
-    ]  # fmt: skip
+    ]
     if vehicle.n_rotors > 4:
         fault = rotoropt.Disturbances(faults=(rotoropt.disturbances.RotorFault(0, at=1.0),))
-        out.append(
-            (
-                "rotor 1 fails at 1 s",
-                vehicle,
-                rotoropt.references.hold(CENTER),
-                6,
-                fault,
-                1,
-                "steady_rmse_mm",
-            )
-        )
+        hold = rotoropt.references.hold(CENTER)
+        out.append(("rotor 1 fails at 1 s", vehicle, hold, 6, fault, 1, "steady_rmse_mm"))
     return [(a, b, c, d * scale, e, f * scale, g) for a, b, c, d, e, f, g in out]
 
 
