@@ -67,12 +67,13 @@ def _options(quick: bool) -> rotoropt.tuning.TuningOptions:
     return rotoropt.tuning.TuningOptions()
 
 
-def run(quick: bool = False) -> dict:
-    """Cold- and warm-cache tuning times: ``rows``, ``figures`` and ``markdown`` lines."""
+def run(quick: bool = False, repeats: int | None = None) -> dict:
+    """Cold- and warm-cache tuning times: ``rows``, ``figures`` and ``markdown`` lines
+    (``repeats`` cold/warm pairs: 3 by default, 1 when quick)."""
     model = rotoropt.Model(rotoropt.load_vehicle("crazyflie"))
     options = _options(quick)
     scenarios = options.scenarios or default_scenarios()
-    repeats = 1 if quick else 3
+    repeats = repeats or (1 if quick else 3)
     old = os.environ.get("ROTOROPT_CACHE_DIR")
     cold, warm, evals, grads = [], [], [], []
     try:
@@ -158,8 +159,9 @@ def run(quick: bool = False) -> dict:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="tiny sizes, to check the code runs")
+    parser.add_argument("--repeats", type=int, default=None, help="cold/warm pairs (3)")
     args = parser.parse_args(argv)
-    print("\n".join(run(args.quick)["markdown"]))
+    print("\n".join(run(args.quick, args.repeats)["markdown"]))
     return 0
 
 

@@ -152,6 +152,7 @@ def test_tune_prints_the_gains_if_the_file_cannot_be_written_at_the_end(
 
     class Result:
         feasible, message, initial_cost, cost, wall_time = True, "ok", 1.0, 0.5, 0.1
+        status, iterations = "Solve_Succeeded", 3  # the CLI prints ipopt's status
         margins, initial_margins = {}, {}
         input_margins, initial_input_margins, disk_margin, initial_disk_margin = {}, {}, 1.0, 1.0
 
