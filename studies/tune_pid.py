@@ -125,30 +125,89 @@ def _peak_tilt_deg(flight) -> float:
     return float(np.degrees(np.max(np.arccos(np.clip(np.cos(phi) * np.cos(theta), -1, 1)))))
 
 
-def verdict(row: dict) -> str:
-    """``ok`` when the tuned figure is within 10 % of the default one (or both are tiny:
-    under 0.1 mm, or no settling), else what goes wrong: the ratio and, from the flights,
-    the likely cause (rotor saturation or tilt at the limit, which the objective's scenarios
-    rarely reach)."""
+# Loop groups whose tuned gains a failed check puts back to the defaults, one group at a
+# time, to find which one costs the flight (the cause the verdict names).
+LOOP_GROUPS = {
+    "horizontal position/velocity": ("pos_p", "vel_p", "vel_i", "vel_d"),
+    "vertical position/velocity": ("pos_p_z", "vel_p_z", "vel_i_z", "vel_d_z"),
+    "attitude/rate": ("att_p", "rate_p", "rate_i", "rate_d"),
+}
+
+
+def _group_names(group: str) -> list[str]:
+    """Gain names of a loop group (the horizontal group: x and y, the vertical one: z)."""
+    prefixes = LOOP_GROUPS[group]
+    names = rotoropt.pid.GAIN_NAMES
+    if group.startswith("horizontal"):
+        return [n for n in names if n.rsplit("_", 1)[0] in prefixes and n[-2:] in ("_x", "_y")]
+    if group.startswith("vertical"):
+        return [n for n in names if n in prefixes]
+    return [n for n in names if n.rsplit("_", 1)[0] in prefixes]
+
+
+def _figures(flight, steady: float) -> dict:
+    error = flight.position_error
+    metrics = flight.metrics()
+    return {
+        "rmse_mm": 1e3 * metrics.rmse,
+        "steady_rmse_mm": 1e3 * float(np.sqrt(np.mean(error[flight.time >= steady] ** 2))),
+        "settling_s": metrics.settling_time,
+        "saturated": metrics.saturated_fraction,
+        "peak_tilt_deg": _peak_tilt_deg(flight),
+    }
+
+
+def _worse(row: dict) -> bool:
     key = row["judged"]
-    d, t = row["default"], row["tuned"]
-    if d[key] is None or t[key] is None:
-        return "ok" if t[key] is not None or d[key] is None else "tuned never settles"
-    if t[key] <= WORSE * d[key] or (key != "settling_s" and t[key] < 0.1):
+    d, t = row["default"][key], row["tuned"][key]
+    if d is None or t is None:
+        return t is None and d is not None
+    return t > WORSE * d and (key == "settling_s" or t >= 0.1)
+
+
+def verdict(row: dict) -> str:
+    """``ok`` when the tuned figure is within 10 % of the default one (or under 0.1 mm), else
+    by how much it is worse and why, measured: the loop group whose tuned gains, put back to
+    the defaults, recover the default figure (``row["swaps"]``), with its largest gain
+    ratio; else the best of those partial swaps."""
+    if not _worse(row):
         return "ok"
-    why = []
-    if t["saturated"] > d["saturated"] + 0.02:
-        why.append(f"rotors saturated {100 * t['saturated']:.0f} % of the time against "
-                   f"{100 * d['saturated']:.0f} %")  # fmt: skip
-    if t["peak_tilt_deg"] > d["peak_tilt_deg"] + 1:
-        why.append(f"peak tilt {t['peak_tilt_deg']:.0f} deg against {d['peak_tilt_deg']:.0f}")
-    cause = "; ".join(why) or "same saturation and tilt: the tuned loops are slower here"
-    return f"worse by {100 * (t[key] / d[key] - 1):.0f} % ({cause})"
+    key = row["judged"]
+    d, t = row["default"][key], row["tuned"][key]
+    head = "tuned never settles" if t is None else f"worse by {100 * (t / d - 1):.0f} %"
+    swaps = {g: v for g, v in row.get("swaps", {}).items() if v["value"] is not None}
+    if not swaps:
+        return head
+    group, best = min(swaps.items(), key=lambda item: item[1]["value"])
+    ratio = f"{best['gain']} {best['tuned_gain']:.3g} against {best['default_gain']:.3g}"
+    if best["value"] <= WORSE * d:
+        return (f"{head}: the tuned {group} gains ({ratio}); with them at the defaults the "
+                f"tuned gains give {best['value']:.3g}")  # fmt: skip
+    return (f"{head}: no one loop group explains it; the {group} gains at the defaults give "
+            f"{best['value']:.3g} ({ratio})")  # fmt: skip
+
+
+def _swap_flights(tuned, default, fly) -> dict:
+    """The judged figure with each loop group of ``tuned`` put back to ``default``."""
+    out = {}
+    for group in LOOP_GROUPS:
+        names = _group_names(group)
+        gains = tuned.with_values(**{n: default[n] for n in names})
+        ratios = {n: tuned[n] / default[n] for n in names if default[n] > 0}
+        top = max(ratios, key=lambda n: abs(np.log(ratios[n]))) if ratios else names[0]
+        out[group] = {
+            "value": fly(gains),
+            "gain": top,
+            "tuned_gain": tuned[top],
+            "default_gain": default[top],
+        }
+    return out
 
 
 def off_objective(name: str, tuned, scale: float) -> list[dict]:
     """Position RMSE (whole flight and after ``steady_after``), 2 % settling, saturated
-    fraction and peak tilt, per check, and the held-out verdict.
+    fraction and peak tilt, per check, and the held-out verdict; a failed check is flown
+    again with each loop group put back to the defaults, to name the cause.
 
     "default" are the gains ``rotoropt.fly`` uses without ``gains=`` (``default_gains`` at
     its 1 ms step: stronger than the 2 ms defaults the tuner starts from).
@@ -157,19 +216,17 @@ def off_objective(name: str, tuned, scale: float) -> list[dict]:
     for label, vehicle, reference, duration, disturbances, steady, judged in checks(name, scale):
         model = rotoropt.Model(vehicle)
         row = {"check": label, "judged": judged}
-        for which, gains in (("default", rotoropt.default_gains(model)), ("tuned", tuned)):
-            flight = rotoropt.fly(
-                model, reference, gains=gains, duration=duration, disturbances=disturbances
+        default = rotoropt.default_gains(model)
+
+        def fly(gains, model=model, reference=reference, duration=duration, dist=disturbances):
+            return rotoropt.fly(model, reference, gains=gains, duration=duration, disturbances=dist)
+
+        for which, gains in (("default", default), ("tuned", tuned)):
+            row[which] = _figures(fly(gains), steady)
+        if _worse(row):
+            row["swaps"] = _swap_flights(
+                tuned, default, lambda g, s=steady, j=judged: _figures(fly(g), s)[j]
             )
-            error = flight.position_error
-            metrics = flight.metrics()
-            row[which] = {
-                "rmse_mm": 1e3 * metrics.rmse,
-                "steady_rmse_mm": 1e3 * float(np.sqrt(np.mean(error[flight.time >= steady] ** 2))),
-                "settling_s": metrics.settling_time,
-                "saturated": metrics.saturated_fraction,
-                "peak_tilt_deg": _peak_tilt_deg(flight),
-            }
         row["verdict"] = verdict(row)
         rows.append(row)
     return rows
@@ -410,7 +467,10 @@ def markdown(rows: list[dict], setting: dict, full: bool, elapsed: float) -> str
         "None of these flights is in the objective. Verdict: the tuned gains may be at most "
         f"{100 * (WORSE - 1):.0f} % worse than the default ones on the judged figure (settling "
         "for the steps, the steady RMSE for the rotor failure, the RMSE otherwise); where they "
-        "are, the verdict gives the saturated fraction and peak tilt of both flights.",
+        "are, the check is flown again with each loop group of the tuned gains (horizontal "
+        "position/velocity, vertical position/velocity, attitude/rate) put back to the "
+        "defaults, and the verdict names the group that recovers the default figure, with "
+        "its gain furthest from the default.",
         "",
         "| preset | check | RMSE default (mm) | RMSE tuned (mm) | steady default (mm) |"
         " steady tuned (mm) | settling default (s) | settling tuned (s) | verdict |",
@@ -442,20 +502,34 @@ def main(argv=None) -> int:
         action="store_true",
         help="rewrite tune_pid.md from the tune_pid.json in --out (no tuning, no flights)",
     )
+    parser.add_argument(
+        "--checks-only",
+        action="store_true",
+        help="fly the held-out checks again with the gains files, update tune_pid.json/.md",
+    )
     args = parser.parse_args(argv)
     setting = FULL if args.full else SHORT
     out = study_folder(args.out, args.full, SHORT_OUT)
-    if args.markdown_only:
-        saved = json.loads((out / "tune_pid.json").read_text())
-        text = markdown(saved["rows"], setting, args.full, saved["elapsed_s"])
-        atomic_write_text(out / "tune_pid.md", text)
-        return 0
     gains_dir = (
         Path(args.gains)
         if args.gains
         else (ROOT / "studies" / "gains" if args.full else out / "gains")
     )
     gains_dir.mkdir(parents=True, exist_ok=True)
+    if args.markdown_only or args.checks_only:
+        saved = json.loads((out / "tune_pid.json").read_text())
+        for row in saved["rows"] if args.checks_only else ():
+            progress(f"{row['preset']}: off-objective checks")
+            tuned = rotoropt.pid.load_gains(
+                gains_dir / f"{row['preset']}-tuned.toml",
+                base=rotoropt.default_gains(rotoropt.load_vehicle(row["preset"])),
+            )
+            row["checks"] = off_objective(row["preset"], tuned, setting["checks"])
+        if args.checks_only:
+            atomic_write_text(out / "tune_pid.json", json.dumps(saved, indent=1) + "\n")
+        text = markdown(saved["rows"], setting, args.full, saved["elapsed_s"])
+        atomic_write_text(out / "tune_pid.md", text)
+        return 0
     began = time.perf_counter()
     rows = []
     for k, name in enumerate(setting["presets"]):
