@@ -62,7 +62,7 @@ def _options(quick: bool) -> rotoropt.tuning.TuningOptions:
             max_iter=2,
             scenarios=default_scenarios()[:2],
             ms_points=20,
-            compile=False,
+            compiled=False,
         )
     return rotoropt.tuning.TuningOptions()
 

@@ -25,4 +25,4 @@ def test_tune_writes_gains_and_json(tmp_path, capsys):
     assert result["iterations"] == 2
     # The flags reached tune_pid through TuningOptions.
     assert result["options"]["duration"] == 0.3 and result["options"]["max_iter"] == 2
-    assert result["options"]["compile"] is False
+    assert result["options"]["compiled"] is False

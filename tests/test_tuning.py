@@ -102,7 +102,7 @@ def small_problem():
     gains = default_gains(model, dt=2e-3)
     scenarios = (Scenario("step north", target=(1.0, 0.0, 0.0)), Scenario("yaw", yaw=0.5))
     problem = tuning_problem(
-        model, gains, scenarios=scenarios, duration=0.3, ms_points=40, compile=False
+        model, gains, scenarios=scenarios, duration=0.3, ms_points=40, compiled=False
     )
     return model, gains, scenarios, problem
 
@@ -159,7 +159,7 @@ def test_robust_and_multi_start_on_a_small_case():
     mass = plants[layout.index("mass")] / layout.values[layout.index("mass")]
     assert mass == pytest.approx([1.0, 1.2, 0.8, 1.0])
     scenarios = (Scenario("step up", target=(0.0, 0.0, -1.0)),)
-    common = dict(scenarios=scenarios, duration=0.3, max_iter=3, compile=False, ms_points=40)
+    common = dict(scenarios=scenarios, duration=0.3, max_iter=3, compiled=False, ms_points=40)
     robust = tune_pid(model, robust=True, **common)
     nominal = tune_pid("hummingbird", **common)  # a preset name is resolved like fly's
     # Four plants flown: the robust cost at the defaults differs from the nominal one.

@@ -20,7 +20,7 @@ def tuned():
     options = TuningOptions(
         scenarios=(Scenario("step up", target=(0.0, 0.0, -1.0)),),
         duration=0.5,
-        compile=False,
+        compiled=False,
         ms_points=40,
         ms_max=MS_MAX,
         max_iter=60,

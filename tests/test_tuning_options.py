@@ -64,3 +64,10 @@ def test_overrides_replace_fields_and_unknown_names_are_refused():
         rotoropt.tune_pid("crazyflie", base, max_iters=3)
     with pytest.raises(ValueError, match="duration = -1"):
         rotoropt.tune_pid("crazyflie", base, duration=-1)
+
+
+def test_compiled_is_the_one_name_and_compile_is_deprecated():
+    assert TuningOptions(compiled=False).compiled is False
+    with pytest.warns(DeprecationWarning, match="use compiled="):
+        options = TuningOptions().with_overrides(compile=False)
+    assert options.compiled is False

@@ -80,7 +80,7 @@ def _tune(args) -> int:
         objective=args.objective,
         ms_max=args.ms_max,
         robust=args.robust,
-        compile=not args.no_compile,
+        compiled=not args.no_compile,
         **{k: v for k, v in given.items() if v is not None},
     )
     result = tune_pid(model, options, progress=show)

@@ -207,7 +207,7 @@ def build_objective(
     objective: str = "itae",
     plants: np.ndarray | None = None,
     parallel: str = "serial",
-    compile: bool = False,
+    compiled: bool = False,
 ) -> TuningObjective:
     """Unroll the scenarios on the closed loop of ``model`` as Functions of the gains.
 
@@ -231,7 +231,7 @@ def build_objective(
         ``aero``).
     parallel : str
         CasADi ``map`` parallelisation over scenarios and plants (``"serial"``, ``"thread"``).
-    compile : bool
+    compiled : bool
         Generate C code of :attr:`TuningObjective.cost` and
         :attr:`~TuningObjective.cost_gradient` and compile it with
         :func:`rotoropt._util.codegen.compile_function` (disk cache keyed by the code, so a
@@ -351,7 +351,7 @@ def build_objective(
     )
     times = {"build": _time.perf_counter() - began}
     compiled = False
-    if compile and model.symbol is ca.SX and compiler() is not None:
+    if compiled and model.symbol is ca.SX and compiler() is not None:
         timings: dict = {}
         cost = compile_function(cost, flags=_FLAGS, timings=timings)
         times["compile_cost"] = timings["generate"] + timings["compile"] + timings["load"]

@@ -9,6 +9,7 @@ each of them.
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
 
@@ -72,8 +73,9 @@ class TuningOptions:
     acceptable_iter: int = 3
     multi_start: int = 1
     seed: int = 0
-    compile: bool = True
-    """Compile the scenario cost and its gradient to C (cached on disk)."""
+    compiled: bool = True
+    """Compile the scenario cost and its gradient to C (cached on disk); ``compiled=`` as
+    everywhere in rotoropt (``compile=`` is its deprecated former name)."""
     solver_options: Mapping | None = None
     """Extra ipopt options (``"ipopt.<name>"`` keys) over the tuner's."""
 
@@ -83,7 +85,7 @@ class TuningOptions:
             raise ValueError(
                 f"ms_max = {self.ms_max!r}: the sensitivity peak is at least 1; use > 1"
             )
-        for name in ("robust", "symmetric", "filters", "motors", "compile"):
+        for name in ("robust", "symmetric", "filters", "motors", "compiled"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} = {getattr(self, name)!r}: must be True or False")
         positive(self.duration, "duration", unit="s")
@@ -151,6 +153,13 @@ class TuningOptions:
 
     def with_overrides(self, **overrides) -> TuningOptions:
         """A copy with ``overrides`` (unknown names are refused by name)."""
+        if "compile" in overrides:
+            warnings.warn(
+                "the tuning option compile= is deprecated; use compiled=",
+                DeprecationWarning,
+                stacklevel=3,
+            )
+            overrides["compiled"] = overrides.pop("compile")
         known = {f.name for f in fields(self)}
         unknown = sorted(set(overrides) - known)
         if unknown:

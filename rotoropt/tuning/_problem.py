@@ -144,7 +144,7 @@ def tuning_problem(
         motors=options.motors,
         objective=options.objective,
         plants=plants,
-        compile=options.compile,
+        compiled=options.compiled,
     )
     simulation = SimulationFunction(built, base, mapping, options.term_weights, log)
     theta = ca.MX.sym("theta", len(groups))

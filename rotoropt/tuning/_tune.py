@@ -156,7 +156,7 @@ def tune_pid(
         The settings (:class:`TuningOptions`: objective, ``ms_max``, ``robust``,
         ``symmetric``, ``filters``, ``scenarios``, ``duration``, ``dt``, ``motors``, the term
         weights, ``bound_factor``, ``ms_points``, ``max_iter``, ``tol``, ``multi_start``,
-        ``seed``, ``compile``, ``solver_options``); its defaults if None.
+        ``seed``, ``compiled``, ``solver_options``); its defaults if None.
     initial : PidGains, optional
         Initial guess (and rates); :func:`rotoropt.default_gains` at ``dt`` by default.
     progress : callable, optional
