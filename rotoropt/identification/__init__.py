@@ -1,0 +1,43 @@
+"""System identification: fit a vehicle's parameters to flight logs with the same model.
+
+:func:`identify`
+    Multiple-shooting least squares over a flight log (CasADi + ipopt, exact
+    derivatives of the model's parametric Functions), returning an
+    :class:`IdentificationResult`: the identified Vehicle (``save`` writes it as a vehicle
+    file), standard errors and correlations, an :class:`Identifiability` report and the
+    residuals per signal (``plot``).
+:class:`FlightLog`, :func:`read_log`, :func:`read_csv`, :func:`read_mapped_csv`, :func:`read_ulog`, :func:`log_from_flight`, :func:`resample`
+    Logs: rotoropt's CSV, any CSV through a column mapping, PX4 ULog (extra ``ulog``),
+    signals at different rates aligned on one grid.
+:func:`excitation`, :func:`expected_errors`
+    Experiment design: a multisine reference within tilt and thrust limits, and the
+    standard errors a flight along it would give (Fisher information), before flying.
+:func:`vehicle_toml`
+    A Vehicle as vehicle-file text.
+"""
+
+from ._identify import identify as identify
+from ._log import FlightLog as FlightLog
+from ._log import resample as resample
+from ._readers import log_from_flight as log_from_flight
+from ._readers import read_csv as read_csv
+from ._readers import read_log as read_log
+from ._readers import read_mapped_csv as read_mapped_csv
+from ._result import Identifiability as Identifiability
+from ._result import IdentificationResult as IdentificationResult
+from ._unknowns import FITTABLE as FITTABLE
+from ._vehicle_toml import vehicle_toml as vehicle_toml
+
+__all__ = [
+    "FITTABLE",
+    "FlightLog",
+    "Identifiability",
+    "IdentificationResult",
+    "identify",
+    "log_from_flight",
+    "read_csv",
+    "read_log",
+    "read_mapped_csv",
+    "resample",
+    "vehicle_toml",
+]

@@ -1,0 +1,208 @@
+"""Weighted least squares over the shooting segments, and its Gauss-Newton statistics.
+
+Unknowns: each segment's first node ``s_k`` (nx,) and the scaled parameters
+``z = theta / scale``. The cost is ``1/2 sum ((data - Y) / sigma)^2`` over every logged
+sample, plus ``1/2 sum ((theta - mean) / std)^2`` for the priors. It is minimised by
+Levenberg-Marquardt on the exact Jacobians: the model's step Jacobians (CasADi, compiled
+to C when a compiler is present) chained along each segment give ``dY/ds_k`` and
+``dY/dz``, and the nodes are eliminated segment by segment (Bock's condensing), so each
+iteration solves one (m, m) system. ipopt on the same problem (all sample states as
+variables, the steps as constraints) was tried first: its exact Hessian of the
+Lagrangian through ``map`` took 12 s to build and 1.3 s per Jacobian for a 10 s log on
+this machine, too slow for the 30 s budget of a 60 s log.
+
+Free nodes (no continuity between segments, the default) let an open-loop unstable
+airframe in unmeasured wind be fitted: each short segment starts from its own state,
+which absorbs the wind's slow drift. ``continuity=True`` makes the whole log one segment.
+
+The statistics linearise at the optimum: the information about ``z`` is
+``F = sum_k (G_zz - G_xz^T G_xx^+ G_xz)`` (the nodes projected out, a Schur complement)
+plus the priors; ``F^-1`` is the Gauss-Newton covariance, with each signal's ``sigma``
+its own residual spread.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._shooting import Shooting
+from ._unknowns import Unknowns
+
+__all__ = ["Fit", "information", "initial_nodes", "solve"]
+
+#: Stop when a step lowers the cost by less than this fraction.
+COST_TOLERANCE = 1e-10
+
+
+@dataclass(frozen=True)
+class Fit:
+    theta: np.ndarray
+    nodes: np.ndarray
+    """(K, nx) each segment's first state at the optimum."""
+    states: np.ndarray
+    """(N, nx) the predicted signals."""
+    success: bool
+    message: str
+    iterations: int
+
+
+def initial_nodes(shooting: Shooting, z0: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+    """(K, nx) logged signals at each segment start, ``fallback`` (nx,) where not logged;
+    unlogged rotor speeds simulated along the log through the motor model at ``z0``."""
+    nodes = np.where(shooting.mask > 0, shooting.data, fallback[None, :])
+    if shooting.motors and not np.any(shooting.mask[:, 12:]):
+        x = nodes[0].copy()
+        for j in range(shooting.time.size - 1):
+            x[:12] = nodes[j, :12]
+            x = np.asarray(shooting.step(x, shooting.inputs[j], z0)).ravel()
+            nodes[j + 1, 12:] = x[12:]
+    return nodes[shooting.starts]
+
+
+def propagate(shooting: Shooting, nodes: np.ndarray, z: np.ndarray, *, sensitivities=True):
+    """Predicted signals (N, nx) from the nodes, and with ``sensitivities`` their
+    derivatives ``dY/ds`` (N, nx, nx) and ``dY/dz`` (N, nx, m), all segments at once."""
+    N, nx = shooting.data.shape
+    starts = shooting.starts
+    K, m = starts.size, z.size
+    function = shooting.batch_jacobian if sensitivities else shooting.batch_step
+    x = np.array(nodes, dtype=float)
+    sx = np.broadcast_to(np.eye(nx), (K, nx, nx)).copy()
+    sz = np.zeros((K, nx, m))
+    states = np.zeros((N, nx))
+    ds = np.zeros((N, nx, nx)) if sensitivities else None
+    dz = np.zeros((N, nx, m)) if sensitivities else None
+    for lag in range(shooting.samples):
+        index = starts + lag
+        valid = index < N
+        states[index[valid]] = x[valid]
+        if sensitivities:
+            ds[index[valid]], dz[index[valid]] = sx[valid], sz[valid]
+        if lag == shooting.samples - 1 or not np.any(index + 1 < N):
+            break
+        steps = np.minimum(index, N - 2)  # segments that ended step on harmlessly
+        out = function(x.T, shooting.inputs[steps].T, z)
+        out = out if sensitivities else (out,)  # a one-output Function returns no tuple
+        x = np.asarray(out[0]).T
+        if sensitivities:
+            a = np.asarray(out[1]).reshape(nx, K, nx).transpose(1, 0, 2)
+            b = np.asarray(out[2]).reshape(nx, K, m).transpose(1, 0, 2)
+            sx, sz = a @ sx, a @ sz + b
+    return states, ds, dz
+
+
+def _blocks(shooting: Shooting, weights, residual, ds, dz):
+    """Per segment ``G_xx (K,nx,nx), G_xz (K,nx,m), G_zz (m,m) summed, g_x (K,nx), g_z``."""
+    segment = np.arange(shooting.time.size) // shooting.samples
+    K = shooting.starts.size
+    jx = weights[:, :, None] * ds
+    jz = weights[:, :, None] * dz
+    r = weights * residual
+    gxx = np.zeros((K, *ds.shape[1:]))
+    gxz = np.zeros((K, ds.shape[1], dz.shape[2]))
+    gx = np.zeros((K, ds.shape[1]))
+    np.add.at(gxx, segment, np.einsum("nia,nib->nab", jx, jx))
+    np.add.at(gxz, segment, np.einsum("nia,nib->nab", jx, jz))
+    np.add.at(gx, segment, np.einsum("nia,ni->na", jx, r))
+    gzz = np.einsum("nia,nib->ab", jz, jz)
+    gz = np.einsum("nia,ni->a", jz, r)
+    return gxx, gxz, gzz, gx, gz
+
+
+def _cost(weights, residual, z, prior_z, prior_w) -> float:
+    return 0.5 * float(np.sum((weights * residual) ** 2) + np.sum((prior_w * (z - prior_z)) ** 2))
+
+
+def solve(
+    shooting: Shooting,
+    unknowns: Unknowns,
+    sigma: np.ndarray,
+    *,
+    prior_mean: np.ndarray,
+    prior_std: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    start: tuple[np.ndarray, np.ndarray],
+    max_iter: int = 100,
+) -> Fit:
+    """Levenberg-Marquardt from ``start = (theta, nodes (K, nx))``."""
+    scale = unknowns.scale
+    theta, nodes = start
+    z = theta / scale
+    lo, hi = lower / scale, upper / scale
+    weights = shooting.mask / sigma[None, :]
+    prior_w = np.where(
+        np.isfinite(prior_std), scale / np.where(np.isfinite(prior_std), prior_std, 1), 0.0
+    )
+    prior_z = prior_mean / scale
+    nx, m = nodes.shape[1], z.size
+    damping, message, success = 1e-3, "iteration limit", False
+    states, ds, dz = propagate(shooting, nodes, z)
+    cost = _cost(weights, shooting.data - states, z, prior_z, prior_w)
+    iteration = 0
+    while iteration < max_iter:
+        iteration += 1
+        gxx, gxz, gzz, gx, gz = _blocks(shooting, weights, shooting.data - states, ds, dz)
+        gzz = gzz + np.diag(prior_w**2)
+        gz = gz - prior_w**2 * (z - prior_z)
+        improved = False
+        while damping < 1e12:
+            # Marquardt's scaling: damp each unknown by its own curvature (plus a floor for
+            # node entries the data do not see, e.g. an unlogged position).
+            dxx = np.einsum("kii->ki", gxx)
+            hxx = gxx + damping * np.einsum("ki,ij->kij", dxx + 1e-12 * dxx.max(), np.eye(nx))
+            solve_x = np.linalg.solve(hxx, np.concatenate([gxz, gx[:, :, None]], axis=2))
+            hzz = gzz + damping * np.diag(np.diag(gzz) + 1e-12 * np.diag(gzz).max())
+            hzz = hzz - np.einsum("kia,kib->ab", gxz, solve_x[:, :, :m])
+            rhs = gz - np.einsum("kia,ki->a", gxz, solve_x[:, :, m])
+            step_z = np.linalg.solve(hzz, rhs)
+            new_z = np.clip(z + step_z, lo, hi)
+            step_s = solve_x[:, :, m] - np.einsum("kia,a->ki", solve_x[:, :, :m], new_z - z)
+            new_nodes = nodes + step_s
+            trial, *_ = propagate(shooting, new_nodes, new_z, sensitivities=False)
+            new_cost = _cost(weights, shooting.data - trial, new_z, prior_z, prior_w)
+            if np.isfinite(new_cost) and new_cost <= cost:
+                improved = True
+                break
+            damping *= 4.0
+        if not improved:
+            message, success = "no step lowers the cost (converged to rounding)", True
+            break
+        decrease = (cost - new_cost) / max(cost, 1e-300)
+        z, nodes, cost = new_z, new_nodes, new_cost
+        damping = max(damping / 3.0, 1e-9)
+        states, ds, dz = propagate(shooting, nodes, z)
+        if decrease < COST_TOLERANCE:
+            message, success = "converged (relative cost decrease < 1e-10)", True
+            break
+    return Fit(
+        theta=z * scale,
+        nodes=nodes,
+        states=states,
+        success=success,
+        message=message,
+        iterations=iteration,
+    )
+
+
+def information(
+    shooting: Shooting,
+    unknowns: Unknowns,
+    nodes: np.ndarray,
+    theta: np.ndarray,
+    sigma: np.ndarray,
+    prior_std: np.ndarray,
+) -> np.ndarray:
+    """The Fisher information (m, m) about ``z = theta / scale``, nodes eliminated."""
+    z = theta / unknowns.scale
+    states, ds, dz = propagate(shooting, nodes, z)
+    weights = shooting.mask / sigma[None, :]
+    gxx, gxz, gzz, _, _ = _blocks(shooting, weights, shooting.data - states, ds, dz)
+    fisher = gzz - np.einsum(
+        "kia,kib->ab", gxz, np.linalg.pinv(gxx, rcond=1e-12, hermitian=True) @ gxz
+    )
+    has_prior = np.isfinite(prior_std)
+    fisher[has_prior, has_prior] += (unknowns.scale[has_prior] / prior_std[has_prior]) ** 2
+    return 0.5 * (fisher + fisher.T)

@@ -1,0 +1,210 @@
+"""A flight log as the identification sees it: uniformly sampled states and rotor inputs.
+
+Every reader (:mod:`._readers`, :mod:`._ulog`) produces a :class:`FlightLog` in rotoropt's
+conventions (docs/conventions.md): NED position, FRD body velocity, ZYX Euler angles,
+body rates, rotor speeds in rad/s, voltages in V. A signal that was not logged is a column
+of NaN; single NaN samples (dropouts) are allowed too and are left out of the fit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rotoropt._rigid_body import STATE_NAMES
+
+__all__ = ["FlightLog", "resample"]
+
+
+@dataclass(frozen=True)
+class FlightLog:
+    """Logged signals on one uniform time grid, SI units, rotoropt's frames.
+
+    Parameters
+    ----------
+    time : (N,) array, s
+        Uniform sample times (see :func:`resample` for logs that are not).
+    state : (N, 12) array
+        The rigid-body state in CONVENTIONS.md order (NED m, body m/s, rad, rad/s); NaN
+        where a signal was not measured. Yaw is unwrapped on construction.
+    rotor_speed : (N, n) array or None
+        Measured rotor speeds (rad/s), each the mean over its sample interval
+        ``[time[k], time[k+1])``, as ESC telemetry counts commutations over an interval.
+        (Instantaneous samples of a speed loop's ripple alias: at 100 Hz a rotoropt
+        flight's sampled speeds bias the fitted inertia by 4 %; the means do not.)
+    voltage : (N, n) array or None
+        Motor voltages (V) held over each sample interval. With voltages and no rotor
+        speeds, the speeds are estimated through the motor model.
+    source : str
+        Where the log came from, for messages and the identified vehicle's ``source``.
+    """
+
+    time: np.ndarray
+    state: np.ndarray
+    rotor_speed: np.ndarray | None = None
+    voltage: np.ndarray | None = None
+    source: str = "<log>"
+
+    def __post_init__(self) -> None:
+        time = np.asarray(self.time, dtype=float).ravel()
+        if time.size < 3 or not np.all(np.isfinite(time)):
+            raise ValueError(
+                f"{self.source}: time must hold at least 3 finite samples, got {time.size}"
+            )
+        step = np.diff(time)
+        if np.any(step <= 0):
+            k = int(np.argmax(step <= 0))
+            raise ValueError(
+                f"{self.source}: time must increase, but time[{k + 1}] = {time[k + 1]!r} "
+                f"<= time[{k}] = {time[k]!r}"
+            )
+        # A logger's clock jitters by microseconds; 1 % of a step is not a different grid.
+        if np.ptp(step) > 0.01 * np.median(step):
+            raise ValueError(
+                f"{self.source}: samples are not uniform (steps {step.min():.4g} .. "
+                f"{step.max():.4g} s); resample the log first (rotoropt.identification.resample)"
+            )
+        state = np.array(self.state, dtype=float)
+        if state.shape != (time.size, 12):
+            raise ValueError(
+                f"{self.source}: state has shape {state.shape}; expected ({time.size}, 12)"
+            )
+        if np.any(np.isinf(state)):
+            raise ValueError(f"{self.source}: state holds infinite values")
+        psi = state[:, 8]
+        good = np.isfinite(psi)
+        psi[good] = np.unwrap(psi[good])  # a yaw through +-pi is no 2 pi jump in a residual
+        object.__setattr__(self, "time", time)
+        object.__setattr__(self, "state", state)
+        n = None
+        for name in ("rotor_speed", "voltage"):
+            value = getattr(self, name)
+            if value is None:
+                continue
+            array = np.array(value, dtype=float)
+            if array.ndim != 2 or array.shape[0] != time.size:
+                raise ValueError(
+                    f"{self.source}: {name} has shape {array.shape}; expected ({time.size}, n)"
+                )
+            if n is not None and array.shape[1] != n:
+                raise ValueError(
+                    f"{self.source}: rotor_speed has {n} rotors but voltage {array.shape[1]}"
+                )
+            n = array.shape[1]
+            object.__setattr__(self, name, array)
+        if self.rotor_speed is None and self.voltage is None:
+            raise ValueError(
+                f"{self.source}: the log has neither rotor speeds nor motor voltages; "
+                "identification needs the rotors' inputs"
+            )
+        if self.voltage is not None and not np.all(np.isfinite(self.voltage)):
+            raise ValueError(f"{self.source}: voltage holds non-finite values")
+        if self.rotor_speed is not None and self.voltage is None:
+            if not np.all(np.isfinite(self.rotor_speed)):
+                raise ValueError(
+                    f"{self.source}: rotor_speed holds non-finite values and no voltages are "
+                    "logged to drive the motor model instead"
+                )
+
+    @property
+    def dt(self) -> float:
+        """Sample interval (s)."""
+        return float((self.time[-1] - self.time[0]) / (self.time.size - 1))
+
+    @property
+    def n_rotors(self) -> int:
+        array = self.rotor_speed if self.rotor_speed is not None else self.voltage
+        return int(array.shape[1])
+
+    @property
+    def measured(self) -> tuple[str, ...]:
+        """Names of the state signals that hold at least one sample."""
+        return tuple(
+            name for k, name in enumerate(STATE_NAMES) if np.any(np.isfinite(self.state[:, k]))
+        )
+
+    def window(self, start: float, stop: float) -> FlightLog:
+        """The samples with ``start <= time <= stop`` (s)."""
+        keep = (self.time >= start) & (self.time <= stop)
+        return FlightLog(
+            self.time[keep],
+            self.state[keep],
+            None if self.rotor_speed is None else self.rotor_speed[keep],
+            None if self.voltage is None else self.voltage[keep],
+            self.source,
+        )
+
+
+def _interpolate(time: np.ndarray, t: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Linear interpolation column by column; NaN outside a column's measured span."""
+    values = np.asarray(values, dtype=float).reshape(len(t), -1)
+    out = np.full((time.size, values.shape[1]), np.nan)
+    for k in range(values.shape[1]):
+        good = np.isfinite(values[:, k])
+        if good.sum() >= 2:
+            out[:, k] = np.interp(time, t[good], values[good, k], left=np.nan, right=np.nan)
+    return out
+
+
+def _block_mean(time: np.ndarray, t: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Mean of a held signal over each new interval ``[time[k], time[k+1])`` (zero-order
+    hold in, zero-order hold out: the held value that gives the same impulse)."""
+    values = np.asarray(values, dtype=float).reshape(len(t), -1)
+    # The held signal's integral at each new sample time, then differences.
+    widths = np.diff(t, append=t[-1] + (t[-1] - t[-2]))
+    cumulative = np.vstack([np.zeros(values.shape[1]), np.cumsum(values * widths[:, None], 0)])
+    edges = np.append(t, t[-1] + widths[-1])
+    integral = np.column_stack(
+        [np.interp(time, edges, cumulative[:, k]) for k in range(values.shape[1])]
+    )
+    step = time[1] - time[0]
+    mean = np.diff(integral, axis=0, append=integral[-1:] + values[-1] * step) / step
+    return mean
+
+
+def resample(
+    *,
+    rate: float,
+    state_time,
+    state,
+    speed_time=None,
+    rotor_speed=None,
+    voltage_time=None,
+    voltage=None,
+    source: str = "<log>",
+) -> FlightLog:
+    """Align signals logged at different times onto one uniform grid at ``rate`` Hz.
+
+    States (samples at instants) are interpolated linearly; rotor speeds and voltages
+    are averaged over each new interval (see :class:`FlightLog`). The grid spans
+    the times where every given signal has data.
+
+    Parameters
+    ----------
+    rate : float, Hz
+        The new sample rate.
+    state_time, state : (Ns,), (Ns, 12)
+        Samples of the 12 states (NaN where missing).
+    speed_time, rotor_speed : (Nw,), (Nw, n), optional
+    voltage_time, voltage : (Nv,), (Nv, n), optional
+    """
+    if not (isinstance(rate, int | float) and np.isfinite(rate) and rate > 0):
+        raise ValueError(f"rate = {rate!r}: must be a positive sample rate in Hz")
+    spans = [np.asarray(state_time, dtype=float)]
+    if rotor_speed is not None:
+        spans.append(np.asarray(speed_time, dtype=float))
+    if voltage is not None:
+        spans.append(np.asarray(voltage_time, dtype=float))
+    start = max(s[0] for s in spans)
+    stop = min(s[-1] for s in spans)
+    if not stop > start:
+        raise ValueError(f"{source}: the logged signals do not overlap in time")
+    grid = start + np.arange(int(np.floor((stop - start) * rate + 1e-9)) + 1) / rate
+    return FlightLog(
+        grid,
+        _interpolate(grid, spans[0], state),
+        None if rotor_speed is None else _block_mean(grid, spans[1], rotor_speed),
+        None if voltage is None else _block_mean(grid, np.asarray(voltage_time), voltage),
+        source,
+    )

@@ -1,0 +1,179 @@
+"""The multiple-shooting structure: the model's own Functions stepped between log samples.
+
+The state at every log sample is a node. One RK4 step over the sample interval, through
+the model's parametric dynamics (:attr:`Model.dynamics_param` with the rotors'
+acceleration reaction, or :attr:`Model.dynamics_motors_param` when logged voltages drive
+the rotors), links each node to the next, at the parameter vector
+``p = fixed + matrix @ (scale * z)`` (:mod:`._unknowns`). The log is cut into segments of
+``M`` samples; inside a segment the links are constraints, between segments they are
+dropped (unless asked for), so each segment is a short simulation from its own free first
+node. Nothing here is physics: every derivative is the model's, and CasADi gives the exact
+ones.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from rotoropt._codegen import compile_function
+from rotoropt._integrators import RK4, explicit_rk_step
+from rotoropt._model import Model
+from rotoropt._rigid_body import STATE_NAMES
+
+from ._log import FlightLog
+from ._unknowns import Unknowns
+
+__all__ = ["Shooting", "shooting"]
+
+
+@dataclass(frozen=True)
+class Shooting:
+    """The step Functions and the data they are compared with (N samples, N - 1 steps)."""
+
+    motors: bool
+    """True: the state carries the rotor speeds, driven by voltages."""
+    signal_names: tuple[str, ...]
+    """Names of the ``nx`` states compared with the log."""
+    step: ca.Function
+    """``(x[nx], u[nu], z[m]) -> x_next[nx]``, one step over the sample interval."""
+    step_jacobian: ca.Function
+    """``(x, u, z) -> (x_next, d x_next / dx, d x_next / dz)``."""
+    batch_step: ca.Function
+    """:attr:`step` mapped over the K segments (compiled when possible)."""
+    batch_jacobian: ca.Function
+    """:attr:`step_jacobian` mapped over the K segments (compiled when possible)."""
+    inputs: np.ndarray
+    """(N - 1, nu) the input of each step."""
+    data: np.ndarray
+    """(N, nx) logged signals, 0 where missing."""
+    mask: np.ndarray
+    """(N, nx) 1 where a sample was logged, else 0."""
+    time: np.ndarray
+    """(N,) s."""
+    samples: int
+    """M, samples per segment."""
+
+    @property
+    def starts(self) -> np.ndarray:
+        """Sample index of each segment's first node."""
+        return np.arange(0, self.time.size, self.samples)
+
+    @property
+    def linked(self) -> np.ndarray:
+        """(N - 1,) True for the steps inside a segment."""
+        return (np.arange(1, self.time.size) % self.samples) != 0
+
+    @property
+    def chained_speeds(self) -> bool:
+        """Unlogged rotor speeds are carried across segment boundaries too (their dynamics
+        are stable, and the data say nothing else about them)."""
+        return self.motors and not np.any(self.mask[:, 12:])
+
+
+def motor_substeps(model: Model, dt: float) -> int:
+    """RK4 substeps per sample interval that keep ``h <= tau / 4`` for the fastest motor
+    (``tau = -1 / (d Omega_dot / d Omega)`` at hover, from the model's exact Jacobian);
+    at ``h = tau / 4`` RK4's error on the motor's decay is 1e-5 of the step's change,
+    while a 100 Hz log of a 12 ms motor in one step would err by 2e-3 and bias the fit."""
+    from rotoropt._allocation import hover_rotor_speeds
+
+    hover = hover_rotor_speeds(model)
+    x = np.concatenate([np.zeros(12), hover])
+    torque = model.wrench(x[:12], hover, np.zeros(3))[3]
+    volts = model.hold_voltage(hover, torque)
+    a = np.asarray(model.dynamics_motors_wind_jacobian(x, volts, np.zeros(3))[0])
+    tau = -1.0 / np.diag(a)[12:]
+    return max(1, int(np.ceil(4.0 * dt / tau.min())))
+
+
+def _step(model: Model, dt: float, motors: bool, z, p) -> ca.Function:
+    """One RK4 step ``(x, u, z) -> x_next`` of the model at ``p(z)``: voltages ``u`` held
+    over the step, or the rotors at the interval's mean speed ``u[:n]`` changing at the
+    rate ``u[n:]``."""
+    n = model.n_rotors
+    zero_wind = ca.DM.zeros(3, 1)
+    if motors:
+        x, volts = ca.SX.sym("x", 12 + n), ca.SX.sym("u", n)
+        xdot = model.dynamics_motors_param(x, volts, zero_wind, p)
+        f = ca.Function("f", [x, volts, z], [xdot], ["x", "u", "z"], ["xdot"])
+        return explicit_rk_step(f, dt, RK4, substeps=motor_substeps(model, dt))
+    # The time fraction tau of the step rides along as a 13th state (tau_dot = 1/dt, which
+    # RK4 integrates exactly), so each stage sees the rotor speed of its time: the
+    # interval's mean speed u[:n] with the slope u[n:] through the interval's middle.
+    xa, u = ca.SX.sym("x", 13), ca.SX.sym("u", 2 * n)
+    mean, slope = u[:n], u[n:]
+    # The rotors' acceleration reacts on the airframe (rotor inertia); the model's accel
+    # form is dynamics_param when the acceleration is zero.
+    speed = mean + (xa[12] - 0.5) * dt * slope
+    body = model._dynamics_accel_param(xa[:12], speed, slope, zero_wind, p)
+    f = ca.Function("f", [xa, u, z], [ca.vertcat(body, 1 / dt)])
+    augmented = explicit_rk_step(f, dt, RK4)
+    x = ca.SX.sym("x", 12)
+    return ca.Function("step", [x, u, z], [augmented(ca.vertcat(x, 0), u, z)[:12]])
+
+
+#: Compiler flags: -O1 compiles the ~80k-instruction step Jacobian in a third of -O3's
+#: time and runs it within 20 % of -O3's speed.
+_FLAGS = ("-O1", "-ffp-contract=off", "-shared", "-fPIC")
+
+
+def _compiled(function: ca.Function, compiled: bool | None) -> ca.Function:
+    if compiled is False:
+        return function
+    built = compile_function(function, flags=_FLAGS)
+    if built is None and compiled:
+        raise RuntimeError("compiled=True but no C compiler (gcc/cc or $CC) was found")
+    return function if built is None else built
+
+
+def shooting(
+    model: Model,
+    log: FlightLog,
+    unknowns: Unknowns,
+    *,
+    samples: int,
+    motors: bool,
+    compiled: bool | None = None,
+) -> Shooting:
+    """Build the step Functions for ``log`` cut into segments of ``samples`` samples."""
+    n, m = model.n_rotors, len(unknowns)
+    z = ca.SX.sym("z", m)
+    p = ca.DM(unknowns.fixed) + ca.DM(unknowns.matrix) @ (ca.DM(unknowns.scale) * z)
+    step = _step(model, log.dt, motors, z, p)
+    x, u = (ca.SX.sym(step.name_in(k), step.sparsity_in(k)) for k in range(2))
+    x_next = step(x, u, z)
+    jacobian = ca.Function(
+        "step_jacobian", [x, u, z], [x_next, ca.jacobian(x_next, x), ca.jacobian(x_next, z)]
+    )
+    if log.time.size < samples:
+        raise ValueError(
+            f"{log.source}: {log.time.size} samples are fewer than one segment of {samples}"
+        )
+    signals, names = log.state, STATE_NAMES
+    if motors:
+        speeds = log.rotor_speed if log.rotor_speed is not None else np.nan * log.voltage
+        signals = np.hstack([signals, speeds])
+        names = STATE_NAMES + tuple(f"Omega_{i + 1}" for i in range(n))
+        inputs = log.voltage[:-1]
+    else:
+        # Central differences of the interval means give the rotors' acceleration.
+        slope = np.gradient(log.rotor_speed, log.dt, axis=0)
+        inputs = np.hstack([log.rotor_speed, slope])[:-1]
+    mask = np.isfinite(signals).astype(float)
+    count = -(-log.time.size // samples)
+    return Shooting(
+        motors=motors,
+        signal_names=names,
+        step=step,
+        step_jacobian=jacobian,
+        batch_step=_compiled(step, compiled).map(count),
+        batch_jacobian=_compiled(jacobian, compiled).map(count),
+        inputs=np.ascontiguousarray(inputs),
+        data=np.where(mask > 0, signals, 0.0),
+        mask=mask,
+        time=log.time,
+        samples=samples,
+    )
