@@ -30,10 +30,14 @@ def register(commands) -> None:
         "--segment", type=positive("segment", unit="s"), default=0.25, metavar="S",
         help="shooting segment length (0.25 s)",
     )  # fmt: skip
-    p.add_argument("--rate", type=positive("rate", unit="Hz"), metavar="HZ",
-                   help="resample the log to this rate (default: its own; .ulg 100 Hz)")  # fmt: skip
-    p.add_argument("--no-rotor-inertia", action="store_true",
-                   help="fit a model without rotor inertia (logs of simulators without it)")  # fmt: skip
+    p.add_argument(
+        "--rate", type=positive("rate", unit="Hz"), metavar="HZ",
+        help="resample the log to this rate (default: its own; .ulg 100 Hz)",
+    )  # fmt: skip
+    p.add_argument(
+        "--no-rotor-inertia", action="store_true",
+        help="fit a model without rotor inertia (for simulators without it)",
+    )  # fmt: skip
     p.add_argument("--out", metavar="FITTED.toml", help="write the identified vehicle file")
     p.add_argument("--plot", metavar="FILE", help="save a figure of the residuals (PNG, PDF, ...)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")

@@ -135,8 +135,10 @@ def excitation(
         n = h.size
         # Schroeder phases keep the peak of a flat multisine near sqrt(2 n) of one sine.
         phase = -np.pi * np.arange(n) * (np.arange(n) + 1) / n
-        # Equal acceleration per sine for positions (amplitude ~ 1 / f^2), equal angle for yaw.
-        weight = (h[0] / h) ** 2 if k < 3 else np.ones(n)
+        # Equal acceleration per sine for positions (amplitude ~ 1 / f^2), equal rate for
+        # yaw (~ 1 / f): equal angles would ask the fastest sines for rates the yaw
+        # authority (a rotor-torque difference) cannot give.
+        weight = (h[0] / h) ** 2 if k < 3 else h[0] / h
         freqs.append(tuple(h))
         phases.append(tuple(phase))
         amps.append(weight)
@@ -199,8 +201,9 @@ def expected_errors(
     model, log, fitted, shots = prepare(vehicle, log, fit, model=None, motors=None, segment=segment)
     z = fitted.nominal / fitted.scale
     nodes = initial_nodes(shots, z, np.zeros(shots.data.shape[1]))
-    sigma = np.concatenate([std, np.full(shots.data.shape[1] - 12, 1.0)])
-    fisher = information(shots, fitted, nodes, fitted.nominal, sigma, np.full(len(fitted), np.inf))
+    sigma = np.concatenate([std, np.full(shots.data.shape[1] - 12, 1.0)])  # unlogged: unused
+    no_prior = np.full(len(fitted), np.inf)
+    fisher, _ = information(shots, fitted, nodes, fitted.nominal, sigma, no_prior)
     covariance = np.linalg.pinv(fisher, hermitian=True)
     errors = np.sqrt(np.clip(np.diag(covariance), 0, None)) * fitted.scale
     return dict(zip(fitted.names, errors.tolist(), strict=True))

@@ -32,8 +32,11 @@ from ._unknowns import Unknowns
 
 __all__ = ["Fit", "information", "initial_nodes", "solve"]
 
-#: Stop when a step lowers the cost by less than this fraction.
-COST_TOLERANCE = 1e-10
+#: Stop when a step lowers the cost (half the weighted chi-square) by less than this: a
+#: cost change of 1e-3 moves the estimate by ~0.05 of its standard error, far below
+#: what the data resolve, and the tail of Levenberg-Marquardt to rounding costs tens of
+#: iterations for nothing.
+COST_TOLERANCE = 1e-3
 
 
 @dataclass(frozen=True)
@@ -52,12 +55,12 @@ def initial_nodes(shooting: Shooting, z0: np.ndarray, fallback: np.ndarray) -> n
     """(K, nx) logged signals at each segment start, ``fallback`` (nx,) where not logged;
     unlogged rotor speeds simulated along the log through the motor model at ``z0``."""
     nodes = np.where(shooting.mask > 0, shooting.data, fallback[None, :])
-    if shooting.motors and not np.any(shooting.mask[:, 12:]):
+    if shooting.chained_speeds:
         x = nodes[0].copy()
         for j in range(shooting.time.size - 1):
             x[:12] = nodes[j, :12]
             x = np.asarray(shooting.step(x, shooting.inputs[j], z0)).ravel()
-            nodes[j + 1, 12:] = x[12:]
+            nodes[j + 1, 12:-3] = x[12:-3]
     return nodes[shooting.starts]
 
 
@@ -107,7 +110,8 @@ def _blocks(shooting: Shooting, weights, residual, ds, dz):
     np.add.at(gxz, segment, np.einsum("nia,nib->nab", jx, jz))
     np.add.at(gx, segment, np.einsum("nia,ni->na", jx, r))
     gzz = np.einsum("nia,nib->ab", jz, jz)
-    gz = np.einsum("nia,ni->a", jz, r)
+    gz = np.zeros((K, dz.shape[2]))
+    np.add.at(gz, segment, np.einsum("nia,ni->na", jz, r))
     return gxx, gxz, gzz, gx, gz
 
 
@@ -146,7 +150,7 @@ def solve(
         iteration += 1
         gxx, gxz, gzz, gx, gz = _blocks(shooting, weights, shooting.data - states, ds, dz)
         gzz = gzz + np.diag(prior_w**2)
-        gz = gz - prior_w**2 * (z - prior_z)
+        gz = gz.sum(axis=0) - prior_w**2 * (z - prior_z)
         improved = False
         while damping < 1e12:
             # Marquardt's scaling: damp each unknown by its own curvature (plus a floor for
@@ -170,12 +174,12 @@ def solve(
         if not improved:
             message, success = "no step lowers the cost (converged to rounding)", True
             break
-        decrease = (cost - new_cost) / max(cost, 1e-300)
+        decrease = cost - new_cost
         z, nodes, cost = new_z, new_nodes, new_cost
         damping = max(damping / 3.0, 1e-9)
         states, ds, dz = propagate(shooting, nodes, z)
         if decrease < COST_TOLERANCE:
-            message, success = "converged (relative cost decrease < 1e-10)", True
+            message, success = "converged (cost decrease < 1e-3 of one chi-square unit)", True
             break
     return Fit(
         theta=z * scale,
@@ -195,14 +199,20 @@ def information(
     sigma: np.ndarray,
     prior_std: np.ndarray,
 ) -> np.ndarray:
-    """The Fisher information (m, m) about ``z = theta / scale``, nodes eliminated."""
+    """The Fisher information (m, m) about ``z = theta / scale`` (nodes eliminated), and
+    the (m, m) sum over segments of the outer products of their reduced scores.
+
+    The second is the "meat" of the sandwich covariance ``F^-1 B F^-1``, which holds when
+    residuals are correlated within a segment (turbulence the model cannot see) as long as
+    segments are nearly independent; for white residuals it equals ``F`` on average.
+    """
     z = theta / unknowns.scale
     states, ds, dz = propagate(shooting, nodes, z)
     weights = shooting.mask / sigma[None, :]
-    gxx, gxz, gzz, _, _ = _blocks(shooting, weights, shooting.data - states, ds, dz)
-    fisher = gzz - np.einsum(
-        "kia,kib->ab", gxz, np.linalg.pinv(gxx, rcond=1e-12, hermitian=True) @ gxz
-    )
+    gxx, gxz, gzz, gx, gz = _blocks(shooting, weights, shooting.data - states, ds, dz)
+    inverse = np.linalg.pinv(gxx, rcond=1e-12, hermitian=True)
+    fisher = gzz - np.einsum("kia,kib->ab", gxz, inverse @ gxz)
+    scores = gz - np.einsum("kia,ki->ka", gxz, np.einsum("kij,kj->ki", inverse, gx))
     has_prior = np.isfinite(prior_std)
     fisher[has_prior, has_prior] += (unknowns.scale[has_prior] / prior_std[has_prior]) ** 2
-    return 0.5 * (fisher + fisher.T)
+    return 0.5 * (fisher + fisher.T), scores.T @ scores

@@ -99,14 +99,15 @@ def _sigma0(model: Model, shots: Shooting, sigma) -> np.ndarray:
 
     nx = shots.data.shape[1]
     base = np.repeat(DEFAULT_SIGMA, 3)
-    if nx > 12:
+    if shots.motors:
         base = np.concatenate([base, 0.01 * hover_rotor_speeds(model)])
+    base = np.concatenate([base, np.ones(3)])  # the wind: never logged, never weighted
     if sigma is None:
         return base
     given = np.asarray(sigma, dtype=float).ravel()
-    if given.shape != (nx,) or not np.all(given > 0):
-        raise ValueError(f"sigma = {sigma!r}: expected {nx} positive standard deviations")
-    return given
+    if given.shape != (nx - 3,) or not np.all(given > 0):
+        raise ValueError(f"sigma = {sigma!r}: expected {nx - 3} positive standard deviations")
+    return np.concatenate([given, np.ones(3)])
 
 
 def _residual_sigma(shots: Shooting, predicted: np.ndarray, floor: np.ndarray) -> np.ndarray:
@@ -161,7 +162,7 @@ def identify(
         rotor speeds (interval means, see :class:`FlightLog`) are the inputs. A speed
         loop faster than the log makes the voltage vary inside each interval, and its
         mean then misstates the motor's response: fit motor constants from logs at a
-        rate well above the speed loop's bandwidth. Otherwise the logged rotor speeds are the inputs.
+        rate well above the speed loop's bandwidth.
     segment : float, s
         Length of a shooting segment (0.25 s).
     sigma : (ny,) array, optional
@@ -220,7 +221,7 @@ def identify(
 
     fallback = np.zeros(shots.data.shape[1])
     if shots.motors:
-        fallback[12:] = hover_rotor_speeds(model)
+        fallback[12:-3] = hover_rotor_speeds(model)
     start = (fitted.nominal, initial_nodes(shots, fitted.nominal / fitted.scale, fallback))
     passes, iterations = 0, 0
     while True:
@@ -244,16 +245,20 @@ def identify(
         start = (result.theta, result.nodes)
         if np.all(np.abs(np.log(ratio)) < np.log(_WEIGHT_RATIO)) or passes >= _MAX_PASSES:
             break
-    fisher = information(shots, fitted, result.nodes, result.theta, sigma, prior_std)
-    return _result(model, log, fitted, shots, result, fisher, sigma, passes, iterations)
+    fisher, meat = information(shots, fitted, result.nodes, result.theta, sigma, prior_std)
+    return _result(model, log, fitted, shots, result, (fisher, meat), sigma, passes, iterations)
 
 
-def _result(model, log, fitted, shots, fit, fisher, sigma, passes, iterations):
+def _result(model, log, fitted, shots, fit, information, sigma, passes, iterations):
     names = fitted.names
+    fisher, meat = information
     eigenvalues, vectors = np.linalg.eigh(fisher)
     keep = eigenvalues > 1e-14 * max(eigenvalues.max(), 1e-300)
     inverse = (vectors[:, keep] / eigenvalues[keep]) @ vectors[:, keep].T
-    cov_z = inverse
+    gauss_newton = np.sqrt(np.clip(np.diag(inverse), 0, None)) * fitted.scale
+    # The segment-robust sandwich: the Gauss-Newton covariance where the residuals are
+    # white, wider where turbulence or model error correlates them within segments.
+    cov_z = inverse @ meat @ inverse
     std_z = np.sqrt(np.clip(np.diag(cov_z), 0, None))
     # A direction the data do not see has no finite variance.
     blind = vectors[:, ~keep]
@@ -297,4 +302,5 @@ def _result(model, log, fitted, shots, fit, fisher, sigma, passes, iterations):
         passes=passes,
         log_source=log.source,
         segment_samples=shots.samples,
+        gauss_newton_std_error=gauss_newton,
     )

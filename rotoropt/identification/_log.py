@@ -100,12 +100,15 @@ class FlightLog:
             )
         if self.voltage is not None and not np.all(np.isfinite(self.voltage)):
             raise ValueError(f"{self.source}: voltage holds non-finite values")
-        if self.rotor_speed is not None and self.voltage is None:
-            if not np.all(np.isfinite(self.rotor_speed)):
-                raise ValueError(
-                    f"{self.source}: rotor_speed holds non-finite values and no voltages are "
-                    "logged to drive the motor model instead"
-                )
+        if (
+            self.rotor_speed is not None
+            and self.voltage is None
+            and not np.all(np.isfinite(self.rotor_speed))
+        ):
+            raise ValueError(
+                f"{self.source}: rotor_speed holds non-finite values and no voltages are "
+                "logged to drive the motor model instead"
+            )
 
     @property
     def dt(self) -> float:

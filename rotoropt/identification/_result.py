@@ -79,7 +79,10 @@ class IdentificationResult:
     nominal: np.ndarray
     """(m,) the starting (file) values."""
     std_error: np.ndarray
-    """(m,) standard errors, SI units (inf where the data cannot see a parameter)."""
+    """(m,) standard errors, SI units (inf where the data cannot see a parameter), from the
+    segment-robust sandwich ``F^-1 B F^-1`` of the Gauss-Newton information ``F`` (see
+    :mod:`rotoropt.identification._fit`): equal to the plain Gauss-Newton errors for white
+    residuals, wider where unmodelled turbulence correlates them."""
     correlation: np.ndarray
     """(m, m) correlation matrix of the estimates."""
     identifiability: Identifiability
@@ -102,7 +105,8 @@ class IdentificationResult:
     """ipopt solves (the weights are re-estimated from the residuals between passes)."""
     log_source: str = ""
     segment_samples: int = 0
-    extra: dict = field(default_factory=dict)
+    gauss_newton_std_error: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    """(m,) the plain Gauss-Newton standard errors ``sqrt(diag(F^-1))``, for comparison."""
 
     def interval(self, level: float = 0.95) -> np.ndarray:
         """(m, 2) normal-approximation confidence intervals; 95 % by default."""
@@ -138,6 +142,7 @@ class IdentificationResult:
                     "value": float(self.value[j]),
                     "nominal": float(self.nominal[j]),
                     "std_error": _finite(self.std_error[j]),
+                    "gauss_newton_std_error": _finite(self.gauss_newton_std_error[j]),
                     "ci95": [_finite(interval[j, 0]), _finite(interval[j, 1])],
                 }
                 for j, name in enumerate(self.names)

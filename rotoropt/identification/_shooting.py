@@ -5,10 +5,9 @@ the model's parametric dynamics (:attr:`Model.dynamics_param` with the rotors'
 acceleration reaction, or :attr:`Model.dynamics_motors_param` when logged voltages drive
 the rotors), links each node to the next, at the parameter vector
 ``p = fixed + matrix @ (scale * z)`` (:mod:`._unknowns`). The log is cut into segments of
-``M`` samples; inside a segment the links are constraints, between segments they are
-dropped (unless asked for), so each segment is a short simulation from its own free first
-node. Nothing here is physics: every derivative is the model's, and CasADi gives the exact
-ones.
+``M`` samples; each segment is a short simulation from its own free first node, which
+also holds the segment's wind (:data:`WIND_NAMES`). Nothing here is physics: every
+derivative is the model's, and CasADi gives the exact ones.
 """
 
 from __future__ import annotations
@@ -26,7 +25,12 @@ from rotoropt._rigid_body import STATE_NAMES
 from ._log import FlightLog
 from ._unknowns import Unknowns
 
-__all__ = ["Shooting", "shooting"]
+__all__ = ["WIND_NAMES", "Shooting", "shooting"]
+
+WIND_NAMES = ("wind_n", "wind_e", "wind_d")
+"""The last three states: a constant wind (NED m/s) per segment, estimated with its node.
+Turbulence slower than a segment then acts on the drag as it does in the flight, instead
+of showing up as correlated residuals that bias the fit and shrink its intervals."""
 
 
 @dataclass(frozen=True)
@@ -68,9 +72,8 @@ class Shooting:
 
     @property
     def chained_speeds(self) -> bool:
-        """Unlogged rotor speeds are carried across segment boundaries too (their dynamics
-        are stable, and the data say nothing else about them)."""
-        return self.motors and not np.any(self.mask[:, 12:])
+        """Unlogged rotor speeds (motors) are simulated along the log for the start."""
+        return self.motors and not np.any(self.mask[:, 12:-3])
 
 
 def motor_substeps(model: Model, dt: float) -> int:
@@ -92,27 +95,27 @@ def motor_substeps(model: Model, dt: float) -> int:
 def _step(model: Model, dt: float, motors: bool, z, p) -> ca.Function:
     """One RK4 step ``(x, u, z) -> x_next`` of the model at ``p(z)``: voltages ``u`` held
     over the step, or the rotors at the interval's mean speed ``u[:n]`` changing at the
-    rate ``u[n:]``."""
+    rate ``u[n:]``. The state ends with the wind (NED m/s), constant over a segment."""
     n = model.n_rotors
-    zero_wind = ca.DM.zeros(3, 1)
     if motors:
-        x, volts = ca.SX.sym("x", 12 + n), ca.SX.sym("u", n)
-        xdot = model.dynamics_motors_param(x, volts, zero_wind, p)
+        x, volts = ca.SX.sym("x", 12 + n + 3), ca.SX.sym("u", n)
+        wind = x[12 + n :]
+        xdot = ca.vertcat(model.dynamics_motors_param(x[: 12 + n], volts, wind, p), 0, 0, 0)
         f = ca.Function("f", [x, volts, z], [xdot], ["x", "u", "z"], ["xdot"])
         return explicit_rk_step(f, dt, RK4, substeps=motor_substeps(model, dt))
-    # The time fraction tau of the step rides along as a 13th state (tau_dot = 1/dt, which
-    # RK4 integrates exactly), so each stage sees the rotor speed of its time: the
+    # The time fraction tau of the step rides along as the last state (tau_dot = 1/dt,
+    # which RK4 integrates exactly), so each stage sees the rotor speed of its time: the
     # interval's mean speed u[:n] with the slope u[n:] through the interval's middle.
-    xa, u = ca.SX.sym("x", 13), ca.SX.sym("u", 2 * n)
+    xa, u = ca.SX.sym("x", 16), ca.SX.sym("u", 2 * n)
     mean, slope = u[:n], u[n:]
     # The rotors' acceleration reacts on the airframe (rotor inertia); the model's accel
     # form is dynamics_param when the acceleration is zero.
-    speed = mean + (xa[12] - 0.5) * dt * slope
-    body = model._dynamics_accel_param(xa[:12], speed, slope, zero_wind, p)
-    f = ca.Function("f", [xa, u, z], [ca.vertcat(body, 1 / dt)])
+    speed = mean + (xa[15] - 0.5) * dt * slope
+    body = model._dynamics_accel_param(xa[:12], speed, slope, xa[12:15], p)
+    f = ca.Function("f", [xa, u, z], [ca.vertcat(body, 0, 0, 0, 1 / dt)])
     augmented = explicit_rk_step(f, dt, RK4)
-    x = ca.SX.sym("x", 12)
-    return ca.Function("step", [x, u, z], [augmented(ca.vertcat(x, 0), u, z)[:12]])
+    x = ca.SX.sym("x", 15)
+    return ca.Function("step", [x, u, z], [augmented(ca.vertcat(x, 0), u, z)[:15]])
 
 
 #: Compiler flags: -O1 compiles the ~80k-instruction step Jacobian in a third of -O3's
@@ -157,6 +160,10 @@ def shooting(
         speeds = log.rotor_speed if log.rotor_speed is not None else np.nan * log.voltage
         signals = np.hstack([signals, speeds])
         names = STATE_NAMES + tuple(f"Omega_{i + 1}" for i in range(n))
+    # The wind is never logged: each segment estimates its own (a nuisance like the node).
+    signals = np.hstack([signals, np.full((log.time.size, 3), np.nan)])
+    names = names + WIND_NAMES
+    if motors:
         inputs = log.voltage[:-1]
     else:
         # Central differences of the interval means give the rotors' acceleration.
