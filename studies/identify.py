@@ -134,6 +134,103 @@ def run(duration: float, seed: int = 3) -> tuple[dict, object]:
     return summary, result
 
 
+GUIDE = """# System identification: fitting a vehicle to flight logs
+
+`rotoropt.identify(vehicle, log, fit=[...])` (and `rotoropt identify VEHICLE LOG`) fits the
+parameters named in `fit` to a flight log, on the vehicle's own symbolic model: the
+parametric Functions `Model.dynamics_param` (with the rotors' acceleration reaction) and
+`Model.dynamics_motors_param`, differentiated exactly by CasADi. No second copy of the
+physics exists. Every parameter not in `fit` is known and stays fixed.
+
+## Method
+
+* **Multiple shooting.** The log is cut into segments (0.25 s by default). Each segment
+  starts from its own free state, which also holds a constant wind (NED, m/s), and is
+  integrated by RK4 at the log's sample interval through the model at the trial
+  parameters. The residual is logged minus predicted, each signal weighted by its own
+  noise level. Free segment starts let an open-loop unstable airframe in turbulence be
+  fitted: a single trajectory over a whole log (`continuity=True`, Bock's form) would
+  diverge from the data within seconds.
+* **Solver.** Levenberg-Marquardt on the exact Jacobians: the model's step Jacobian
+  (compiled to C when a compiler is present) is chained along each segment, and the
+  segment starts are eliminated segment by segment (Bock's condensing), so each
+  iteration solves one small system in the parameters. ipopt on the same problem (every
+  sample's state a variable, each step a constraint) was tried first: building its exact
+  Hessian of the Lagrangian through `map` took 12 s and one Jacobian evaluation 1.3 s for a
+  10 s log on this machine, far from the 30 s budget of a 60 s log.
+* **Weights.** The first pass uses nominal sensor noise levels; each later pass weights
+  every signal by the spread of its own residuals, until they agree within a factor 1.5.
+* **Uncertainty.** The Gauss-Newton information `F = sum_k J_k^T (I - P_k) J_k` (the
+  segment starts projected out). The reported standard errors are the segment-robust
+  sandwich `F^-1 B F^-1` (`B` the sum of the segments' outer score products): equal to the
+  Gauss-Newton errors for white residuals, wider where unmodelled effects correlate the
+  residuals within a segment. Both are reported (`std_error`, `gauss_newton_std_error`).
+* **Identifiability.** Rank and condition of the sensitivity matrix in relative units
+  (`sqrt(F)`), the parameters in each blind direction named, and pairs correlated beyond
+  0.95. Scaling mass, kT, kQ, the inertia and the rotor inertia together is an exact blind
+  direction of a vehicle without drag or momentum torque (F/m and M/I do not change);
+  the test suite checks that the report names it.
+
+## Fittable parameters
+
+`k_thrust`, `k_torque`, `k_e`, `resistance`, `k_df`, `rotor_inertia` (shared by all rotors;
+`NAME[i]` for rotor i alone, from 0; `NAME[:]` for every rotor separately), `inertia`
+(`I_xx, I_yy, I_zz`), `inertia_products`, `mass`, `drag` (`drag_x, drag_y, drag_z`),
+`rotor_drag`. Optional `priors={name: (mean, std)}` and `bounds={name: (lo, hi)}` (SI).
+Motor constants need logged voltages (`motors=True`).
+
+## Logs
+
+* rotoropt's CSV (`rotoropt fly --csv`, `FlightResult.to_csv`).
+* Any CSV through a small TOML mapping beside it (or passed itself):
+
+  ```toml
+  csv = "flight.csv"        # relative to this file
+  rotors = 4
+  [columns]                 # rotoropt signal = CSV column; unmapped signals are missing
+  time = "t_ms"
+  x = "north"  # ... y, z, u, v, w, phi, theta, psi, p, q, r, Omega_1.., v_1..
+  [units]                   # per signal, per group (position, velocity, attitude, rates),
+  time = "ms"               # or per rotor signal (Omega, v): a unit name or a scale to SI
+  attitude = "deg"
+  Omega = "rpm"
+  ```
+
+  A mapped CSV must already be in NED/FRD with ZYX Euler angles.
+* PX4 ULog (`pip install 'rotoropt[ulog]'`, pyulog): `vehicle_attitude` (quaternion
+  FRD -> NED, to ZYX Euler), `vehicle_angular_velocity` (FRD rates), `vehicle_local_position`
+  (NED position; velocity rotated into body axes), `esc_status` (rpm), `actuator_outputs`
+  (PWM, turned into voltages when `v_max` is given). Topics at different rates are
+  aligned on one grid (`resample`): states interpolated, rotor speeds and voltages
+  averaged over each interval.
+* Missing signals are allowed (a NaN column). Without rotor speeds the logged voltages
+  drive the motor model and the speeds become estimated states.
+
+**Rotor speeds are interval means** (as ESC telemetry counts commutations over an
+interval). Instantaneous samples of a speed loop's ripple alias: at 100 Hz, sampled speeds
+of a rotoropt flight biased the fitted inertia by 4 %; interval means reproduce the 1 kHz
+flight to 1e-5 rad/s over a segment. The one approximation left is the rotors'
+acceleration (central differences of the means), which reacts on the yaw axis through the
+rotor inertia: the yaw-rate residual is the largest (table below), and a noiseless 6 s fit
+lands within 0.5 % on `I_zz` and 0.3 % on the others. Voltages averaged over an interval
+misstate a motor whose speed loop is faster than the log: fit motor constants from logs
+well above the speed loop's bandwidth.
+
+## Experiment design
+
+`excitation(vehicle, duration=60)` is a multisine reference (Schroeder phases, interleaved
+harmonics so that no two axes share a frequency) on north, east, down and yaw around a
+hover point, faded in and out, scaled by bisection to the largest amplitude whose demand
+stays within a tilt limit (20 deg) and the thrust limit. `expected_errors(vehicle,
+reference, fit, duration=..., noise=SensorNoise(...))` flies it on the nominal vehicle and
+returns the standard errors from the Fisher information at the true values, before any
+real flight. They are the white-noise (Cramer-Rao) bound and leave out turbulence and the
+rotor-speed approximation, so the fit's robust errors come out 1.5-3 times larger (table).
+
+## Validation
+"""
+
+
 def page(summary: dict) -> str:
     rows = "\n".join(
         f"| {r['parameter']} | {r['true']:.5g} | {r['fitted']:.5g} | {r['error_percent']:+.2f} | "
@@ -142,17 +239,21 @@ def page(summary: dict) -> str:
         for r in summary["parameters"]
     )
     rms = ", ".join(f"{k} {v:.3g}" for k, v in summary["residual_rms"].items())
-    return f"""# Identifying a preset from its own flight (generated by studies/identify.py)
+    setting = " --full" if summary["duration_s"] >= 60 else ""
+    return (
+        GUIDE
+        + f"""
+### A preset from its own flight (studies/identify.py{setting})
 
 Vehicle `{summary["vehicle"]}` as shipped (drag included), {summary["duration_s"]:g} s along
-`rotoropt.identification.excitation` (20 deg tilt limit), mean wind 2 m/s north with Dryden
-turbulence sigma 0.5 m/s, the PID fed noisy states; logged at {summary["rate_hz"]:g} Hz
-({summary["samples"]} samples) with white sensor noise (std {summary["noise_std"][0]} m,
-{summary["noise_std"][3]} m/s, {summary["noise_std"][6]} rad, {summary["noise_std"][9]} rad/s)
-and rotor speeds as interval means. Start: kT +5 %, kQ -5 %, inertia -10 %.
+`excitation` (20 deg tilt limit), mean wind 2 m/s north with Dryden turbulence sigma
+0.5 m/s, the PID fed noisy states; logged at {summary["rate_hz"]:g} Hz ({summary["samples"]}
+samples) with white sensor noise (std {summary["noise_std"][0]} m, {summary["noise_std"][3]}
+m/s, {summary["noise_std"][6]} rad, {summary["noise_std"][9]} rad/s) and rotor speeds as
+interval means. Start: kT +5 %, kQ -5 %, inertia -10 %. Half-widths of the 95 % intervals
+in % of the value: robust (reported), Gauss-Newton, and expected before flying.
 
-| parameter | true | fitted | error % | 95 % half-width %: robust | Gauss-Newton | expected \
-before flying | true inside 95 %? |
+| parameter | true | fitted | error % | robust | Gauss-Newton | expected | true inside 95 %? |
 |---|---|---|---|---|---|---|---|
 {rows}
 
@@ -161,9 +262,10 @@ Residual RMS (SI): {rms}.
 
 Fit: {summary["passes"]} passes, {summary["iterations"]} Levenberg-Marquardt iterations,
 {summary["fit_wall_time_s"]:.1f} s wall time on {summary["cpus"]} x {summary["cpu"]} (1-min
-load average {summary["load_average_1min"]:.1f}; the machine is shared, so this is an upper
-figure), including the one-off C compilation of the step Jacobian when it is not cached.
+load average {summary["load_average_1min"]:.1f} on a machine shared with other jobs),
+including the C compilation of the step Jacobian when it is not cached.
 """
+    )
 
 
 def main(argv=None) -> int:
@@ -174,7 +276,7 @@ def main(argv=None) -> int:
     folder = study_folder(args.out, args.full, SHORT_OUT)
     summary, result = run(60.0 if args.full else 10.0)
     (folder / "figures").mkdir(parents=True, exist_ok=True)
-    name = "identification.md" if not args.full else "identification-results.md"
+    name = "identification.md"
     atomic_write_text(folder / name, page(summary))
     atomic_write_text(folder / "identification.json", json.dumps(summary, indent=2) + "\n")
     result.plot(folder / "figures" / "identification_residuals.png")
