@@ -92,9 +92,9 @@ def run(duration: float, seed: int = 3) -> tuple[dict, object]:
     state = log.state + rng.normal(size=log.state.shape) * NOISE.std
     log = ident.FlightLog(log.time, state, log.rotor_speed, None, log.source)
     progress(f"fitting {', '.join(FIT)} to {log.time.size} samples")
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     result = ident.identify(perturbed(vehicle), log, FIT)
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu
     true = truth(vehicle)
     rows = []
     for j, name in enumerate(result.names):
@@ -120,6 +120,7 @@ def run(duration: float, seed: int = 3) -> tuple[dict, object]:
         "samples": int(log.time.size),
         "rate_hz": 100.0,
         "fit_wall_time_s": wall,
+        "fit_cpu_time_s": cpu,
         "cpu": cpu_name(),
         "cpus": os.cpu_count(),
         "load_average_1min": os.getloadavg()[0],
@@ -261,11 +262,71 @@ Identifiability: {summary["identifiability"]}.
 Residual RMS (SI): {rms}.
 
 Fit: {summary["passes"]} passes, {summary["iterations"]} Levenberg-Marquardt iterations,
-{summary["fit_wall_time_s"]:.1f} s wall time on {summary["cpus"]} x {summary["cpu"]} (1-min
+{summary["fit_wall_time_s"]:.1f} s wall time ({summary["fit_cpu_time_s"]:.1f} s of CPU time)
+on {summary["cpus"]} x {summary["cpu"]} (1-min
 load average {summary["load_average_1min"]:.1f} on a machine shared with other jobs),
 including the C compilation of the step Jacobian when it is not cached.
 """
     )
+
+
+ROTORPY_LOG = Path(__file__).parents[1] / "tests" / "data" / "rotorpy_hummingbird.csv"
+#: rotorpy 3.0.0 rotorpy/vehicles/hummingbird_params.py: k_eta, k_m, Ixx, Iyy, Izz.
+ROTORPY = {"k_thrust": 5.57e-06, "k_torque": 1.36e-07, "I_xx": 3.65e-3, "I_yy": 3.68e-3,
+           "I_zz": 7.03e-3}  # fmt: skip
+
+
+def rotorpy_rows() -> list[dict]:
+    """Fit the log rotorpy wrote (tests/data/make_rotorpy_log.py) on rotoropt's
+    hummingbird as rotorpy models it (no rotor inertia, no momentum-theory torque), from
+    a start 10 % off in kT and the inertia."""
+    base = rotoropt.load_vehicle(VEHICLE)
+    rotors = tuple(
+        dataclasses.replace(
+            r,
+            propeller=dataclasses.replace(
+                r.propeller, diameter=None, k_thrust=1.1 * r.propeller.k_thrust
+            ),
+        )  # fmt: skip
+        for r in base.rotors
+    )
+    inertia = tuple(tuple(0.9 * v for v in row) for row in base.inertia)
+    model = rotoropt.Model(base.replace(rotors=rotors, inertia=inertia), rotor_inertia=False)
+    result = ident.identify(None, ident.read_log(ROTORPY_LOG), FIT, model=model)
+    return [
+        {
+            "parameter": name,
+            "rotorpy": ROTORPY[name],
+            "fitted": float(result.value[j]),
+            "error_percent": float(100 * (result.value[j] / ROTORPY[name] - 1)),
+            "ci95_half_percent": float(100 * Z95 * result.std_error[j] / result.value[j]),
+        }
+        for j, name in enumerate(result.names)
+    ]
+
+
+def rotorpy_page(rows: list[dict]) -> str:
+    table = "\n".join(
+        f"| {r['parameter']} | {r['rotorpy']:.5g} | {r['fitted']:.6g} | "
+        f"{r['error_percent']:+.3f} | {r['ci95_half_percent']:.3f} |"
+        for r in rows
+    )
+    return f"""
+### A log another simulator wrote: rotorpy 3.0.0
+
+`tests/data/rotorpy_hummingbird.csv` (12 s, 100 Hz) was written by
+`tests/data/make_rotorpy_log.py`: rotorpy's own Multirotor (scipy `solve_ivp`), its SE3
+controller, its z-up world and FLU body frames and `[i, j, k, w]` quaternions, converted to
+NED/FRD and ZYX Euler angles; rotor speeds as 10 ms means of its 1 ms motor states.
+rotorpy's translational lift `k_h` and vertical inflow drag `k_z` are switched off there
+(rotoropt has neither); its body and rotor drag stay on. Fitted on rotoropt's hummingbird
+as rotorpy models it (no rotor inertia, `k_m Omega^2` torque), from a start 10 % off,
+against rotorpy's parameter file `rotorpy/vehicles/hummingbird_params.py`:
+
+| parameter | rotorpy file | fitted | error % | 95 % half-width % |
+|---|---|---|---|---|
+{table}
+"""
 
 
 def main(argv=None) -> int:
@@ -275,9 +336,11 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     folder = study_folder(args.out, args.full, SHORT_OUT)
     summary, result = run(60.0 if args.full else 10.0)
+    progress("fitting the rotorpy log")
+    summary["rotorpy"] = rotorpy_rows()
     (folder / "figures").mkdir(parents=True, exist_ok=True)
     name = "identification.md"
-    atomic_write_text(folder / name, page(summary))
+    atomic_write_text(folder / name, page(summary) + rotorpy_page(summary["rotorpy"]))
     atomic_write_text(folder / "identification.json", json.dumps(summary, indent=2) + "\n")
     result.plot(folder / "figures" / "identification_residuals.png")
     progress(f"wrote {folder / name}")
