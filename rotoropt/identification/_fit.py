@@ -86,9 +86,8 @@ def propagate(shooting: Shooting, nodes: np.ndarray, z: np.ndarray, *, sensitivi
         if lag == shooting.samples - 1 or not np.any(index + 1 < N):
             break
         steps = np.minimum(index, N - 2)  # segments that ended step on harmlessly
-        out = function(x.T, shooting.inputs[steps].T, z)
-        out = out if sensitivities else (out,)  # a one-output Function returns no tuple
-        x = np.asarray(out[0]).T
+        out = function(x.T, shooting.inputs[steps].T, z)  # views of reused buffers
+        x = out[0].T.copy()
         if sensitivities:
             a = np.asarray(out[1]).reshape(nx, K, nx).transpose(1, 0, 2)
             b = np.asarray(out[2]).reshape(nx, K, m).transpose(1, 0, 2)
@@ -142,7 +141,7 @@ def solve(
     )
     prior_z = prior_mean / scale
     nx, m = nodes.shape[1], z.size
-    damping, message, success = 1e-3, "iteration limit", False
+    damping, message, success = 1e-5, "iteration limit", False
     states, ds, dz = propagate(shooting, nodes, z)
     cost = _cost(weights, shooting.data - states, z, prior_z, prior_w)
     iteration = 0

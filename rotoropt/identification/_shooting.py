@@ -18,6 +18,7 @@ import casadi as ca
 import numpy as np
 
 from rotoropt._codegen import compile_function
+from rotoropt._fast_call import BoundFunction
 from rotoropt._integrators import RK4, explicit_rk_step
 from rotoropt._model import Model
 from rotoropt._rigid_body import STATE_NAMES
@@ -45,9 +46,9 @@ class Shooting:
     """``(x[nx], u[nu], z[m]) -> x_next[nx]``, one step over the sample interval."""
     step_jacobian: ca.Function
     """``(x, u, z) -> (x_next, d x_next / dx, d x_next / dz)``."""
-    batch_step: ca.Function
+    batch_step: BoundFunction
     """:attr:`step` mapped over the K segments (compiled when possible)."""
-    batch_jacobian: ca.Function
+    batch_jacobian: BoundFunction
     """:attr:`step_jacobian` mapped over the K segments (compiled when possible)."""
     inputs: np.ndarray
     """(N - 1, nu) the input of each step."""
@@ -149,7 +150,9 @@ def shooting(
     x, u = (ca.SX.sym(step.name_in(k), step.sparsity_in(k)) for k in range(2))
     x_next = step(x, u, z)
     jacobian = ca.Function(
-        "step_jacobian", [x, u, z], [x_next, ca.jacobian(x_next, x), ca.jacobian(x_next, z)]
+        "step_jacobian",
+        [x, u, z],
+        [x_next, ca.densify(ca.jacobian(x_next, x)), ca.densify(ca.jacobian(x_next, z))],
     )
     if log.time.size < samples:
         raise ValueError(
@@ -176,8 +179,10 @@ def shooting(
         signal_names=names,
         step=step,
         step_jacobian=jacobian,
-        batch_step=_compiled(step, compiled).map(count),
-        batch_jacobian=_compiled(jacobian, compiled).map(count),
+        # Bound numpy buffers: converting the (15, 15 K) Jacobians to and from DM element
+        # by element took a fifth of a 60 s fit.
+        batch_step=BoundFunction(_compiled(step, compiled).map(count)),
+        batch_jacobian=BoundFunction(_compiled(jacobian, compiled).map(count)),
         inputs=np.ascontiguousarray(inputs),
         data=np.where(mask > 0, signals, 0.0),
         mask=mask,
