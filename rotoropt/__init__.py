@@ -16,6 +16,7 @@ The top level holds the core workflow; everything else lives in the subpackage o
 ``sim``             L6     :func:`fly`, :func:`fly_batch`, results, metrics
 ``tuning``          L7     :func:`tune_pid`
 ``export``          L7     :func:`export_c`: self-contained C code
+``identification``  L7     :func:`identify`: fit vehicle parameters to flight logs
 ``plotting``        L8     matplotlib figures
 ==================  =====  ==============================================================
 
@@ -51,6 +52,7 @@ _SUBPACKAGES = (
     "sim",
     "tuning",
     "export",
+    "identification",
     "plotting",
 )
 
@@ -75,6 +77,7 @@ _NAMES = {
     "FlightResult": "sim",
     "tune_pid": "tuning",
     "export_c": "export",
+    "identify": "identification",
     "RotoroptError": "errors",
 }
 
@@ -184,6 +187,7 @@ if TYPE_CHECKING:  # static analysers and IDEs see the real imports
     from rotoropt import disturbances as disturbances
     from rotoropt import errors as errors
     from rotoropt import export as export
+    from rotoropt import identification as identification
     from rotoropt import model as model
     from rotoropt import mpc as mpc
     from rotoropt import physics as physics
@@ -199,6 +203,7 @@ if TYPE_CHECKING:  # static analysers and IDEs see the real imports
     from rotoropt.disturbances import Disturbances as Disturbances
     from rotoropt.errors import RotoroptError as RotoroptError
     from rotoropt.export import export_c as export_c
+    from rotoropt.identification import identify as identify
     from rotoropt.model import Model as Model
     from rotoropt.model import simulate as simulate
     from rotoropt.mpc import LinearMpc as LinearMpc

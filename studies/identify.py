@@ -30,12 +30,12 @@ import numpy as np
 
 import rotoropt
 from rotoropt import identification as ident
-from rotoropt._output import atomic_write_text, study_folder
+from rotoropt._util.output import atomic_write_text, study_folder
 
 SHORT_OUT = "identification-short"
 VEHICLE = "hummingbird"
 FIT = ("k_thrust", "k_torque", "inertia")
-NOISE = rotoropt.SensorNoise(position=0.01, velocity=0.02, attitude=0.005, rates=0.01)
+NOISE = rotoropt.disturbances.SensorNoise(position=0.01, velocity=0.02, attitude=0.005, rates=0.01)
 Z95 = 1.959963984540054
 
 
@@ -82,8 +82,11 @@ def run(duration: float, seed: int = 3) -> tuple[dict, object]:
     reference = ident.excitation(vehicle, duration=duration)
     progress(f"expected errors of a {duration:g} s excitation flight (Fisher information)")
     expected = ident.expected_errors(vehicle, reference, FIT, duration=duration, noise=NOISE)
-    disturbances = rotoropt.Disturbances(
-        wind=(2.0, 0.0, 0.0), turbulence=rotoropt.Turbulence(sigma=0.5), noise=NOISE, seed=seed
+    disturbances = rotoropt.disturbances.Disturbances(
+        wind=(2.0, 0.0, 0.0),
+        turbulence=rotoropt.disturbances.Turbulence(sigma=0.5),
+        noise=NOISE,
+        seed=seed,
     )
     progress("flying")
     flight = rotoropt.fly(vehicle, reference, duration=duration, disturbances=disturbances)

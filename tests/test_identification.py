@@ -95,7 +95,7 @@ def test_scaling_every_force_and_inertia_together_is_named_unidentifiable(flight
         dataclasses.replace(r, propeller=dataclasses.replace(r.propeller, diameter=None))
         for r in base.rotors
     )
-    plain = base.replace(rotors=rotors, aero=ro.Aero())
+    plain = base.replace(rotors=rotors, aero=ro.vehicle.Aero())
     log = log_from_flight(flight, rate=100.0).window(0.0, 1.0)
     fit = ["mass", "k_thrust", "k_torque", "inertia", "rotor_inertia"]
     result = identify(plain, log, fit=fit, max_iter=2, compiled=False)
@@ -166,7 +166,7 @@ def test_csv_and_mapped_csv_read_the_same_log(flight, tmp_path):
     np.testing.assert_allclose(own.state, reference.state, rtol=1e-8, atol=1e-9)
     # The same columns renamed, in degrees, rpm and milliseconds, through a mapping.
     columns = flight.columns()
-    names = ["time", *ro.STATE_NAMES, *[f"Omega_{i}" for i in range(1, 5)]]
+    names = ["time", *ro.model.STATE_NAMES, *[f"Omega_{i}" for i in range(1, 5)]]
     scale = {"time": 1e3, "phi": 180 / math.pi, "theta": 180 / math.pi, "psi": 180 / math.pi}
     scale.update({f"Omega_{i}": 60 / (2 * math.pi) for i in range(1, 5)})
     data = np.column_stack([columns[n] * scale.get(n, 1.0) for n in names])
@@ -185,7 +185,7 @@ def test_csv_and_mapped_csv_read_the_same_log(flight, tmp_path):
 
 def test_excitation_stays_within_the_limits():
     reference = excitation(VEHICLE, duration=20.0, tilt_limit=math.radians(15))
-    demand = ro._reference_demand.reference_demand(
+    demand = ro.references.reference_demand(
         ro.Model(VEHICLE), reference, 20.0, tilt_limit=math.radians(15)
     )
     # Bisection to 2^-30 of the gain: the largest tilt sits at the limit from below.

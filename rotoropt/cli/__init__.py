@@ -13,10 +13,10 @@ import sys
 import warnings
 from collections.abc import Sequence
 
-from rotoropt.cli import _analysis, _compare, _export, _fly, _tune, _vehicle
+from rotoropt.cli import _analysis, _compare, _export, _fly, _identify, _tune, _vehicle
 from rotoropt.errors import CompileError, SimulationError, TrajectoryError
 
-_COMMAND_MODULES = (_vehicle, _analysis, _fly, _tune, _export, _compare)
+_COMMAND_MODULES = (_vehicle, _analysis, _fly, _tune, _export, _compare, _identify)
 
 
 def build_parser() -> argparse.ArgumentParser:

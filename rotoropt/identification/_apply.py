@@ -7,7 +7,7 @@ import re
 
 import numpy as np
 
-from rotoropt._vehicle import Vehicle
+from rotoropt.vehicle._parts import Vehicle
 
 __all__ = ["check_fittable", "vehicle_with"]
 

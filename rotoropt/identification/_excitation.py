@@ -4,7 +4,7 @@
 down positions and yaw are each a sum of sines with Schroeder phases on interleaved
 harmonics of ``1 / duration`` (no two axes share a frequency, so their effects are
 separable), faded in and out with a quintic smoothstep so the flight starts and ends in
-hover. The amplitudes are scaled so that the demand (:func:`rotoropt._reference_demand`)
+hover. The amplitudes are scaled so that the demand (:func:`rotoropt.references._demand`)
 stays within the tilt and thrust limits: the horizontal axes excite roll and pitch, the
 vertical axis the collective, yaw the yaw axis.
 
@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rotoropt._reference_demand import THRUST_LIMIT, reference_demand
-from rotoropt._references import ReferenceSamples
+from rotoropt.references._curves import ReferenceSamples
+from rotoropt.references._demand import THRUST_LIMIT, reference_demand
 
 __all__ = ["Multisine", "excitation", "expected_errors"]
 
@@ -114,7 +114,7 @@ def excitation(
     yaw_amplitude : float, rad
         Peak of the yaw multisine.
     """
-    from rotoropt._resolve import as_model
+    from rotoropt.model._resolve import as_model
 
     model = as_model(vehicle)
     if not (isinstance(duration, int | float) and duration > 4 * fade > 0):
@@ -184,8 +184,8 @@ def expected_errors(
     """Standard errors (SI units) that :func:`identify` would report for a flight along
     ``reference`` with sensor noise ``noise`` (:class:`~rotoropt.SensorNoise`), from the
     Fisher information at the vehicle's own values (no flight data needed)."""
-    from rotoropt._disturbances import SensorNoise
-    from rotoropt._fly import fly
+    from rotoropt.disturbances._models import SensorNoise
+    from rotoropt.sim._fly import fly
 
     from ._fit import information, initial_nodes
     from ._identify import prepare

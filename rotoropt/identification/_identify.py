@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
-from rotoropt._errors import VehicleError
-from rotoropt._model import Model
-from rotoropt._resolve import as_vehicle
+from rotoropt.errors import VehicleError
+from rotoropt.model._model import Model
+from rotoropt.model._resolve import as_vehicle
 
 from ._apply import check_fittable, vehicle_with
 from ._fit import information, initial_nodes, solve
@@ -33,7 +33,7 @@ _MAX_PASSES = 4
 def _as_log(log) -> FlightLog:
     if isinstance(log, FlightLog):
         return log
-    from rotoropt._flight_result import FlightResult
+    from rotoropt.sim._results import FlightResult
 
     if isinstance(log, FlightResult):
         from ._readers import log_from_flight
@@ -95,7 +95,7 @@ def prepare(vehicle, log, fit, *, model, motors, segment, continuity=False, comp
 
 
 def _sigma0(model: Model, shots: Shooting, sigma) -> np.ndarray:
-    from rotoropt._allocation import hover_rotor_speeds
+    from rotoropt.analysis._allocation import hover_rotor_speeds
 
     nx = shots.data.shape[1]
     base = np.repeat(DEFAULT_SIGMA, 3)
@@ -217,7 +217,7 @@ def identify(
         )
     sigma = _sigma0(model, shots, sigma)
     floor = 1e-9 * sigma  # a noiseless synthetic log must not give an infinite weight
-    from rotoropt._allocation import hover_rotor_speeds
+    from rotoropt.analysis._allocation import hover_rotor_speeds
 
     fallback = np.zeros(shots.data.shape[1])
     if shots.motors:

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rotoropt._rigid_body import STATE_NAMES
+from rotoropt.physics._rigid_body import STATE_NAMES
 
 __all__ = ["FlightLog", "resample"]
 

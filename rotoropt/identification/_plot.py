@@ -20,7 +20,7 @@ def plot_residuals(result, path: str | Path | None = None):
     """Logged minus predicted, one panel per state group (and rotor speeds if fitted)."""
     from matplotlib.figure import Figure
 
-    from rotoropt._output import atomic_write, figure_format
+    from rotoropt._util.output import atomic_write, figure_format
 
     kind = figure_format(path) if path is not None else None
     names = list(result.signal_names)

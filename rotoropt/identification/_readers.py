@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rotoropt._rigid_body import STATE_NAMES
+from rotoropt.physics._rigid_body import STATE_NAMES
 
 from ._log import FlightLog, resample
 

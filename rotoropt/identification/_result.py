@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rotoropt._vehicle import Vehicle
+from rotoropt.vehicle._parts import Vehicle
 
 __all__ = ["Identifiability", "IdentificationResult", "identifiability"]
 
@@ -180,7 +180,7 @@ class IdentificationResult:
 
     def save(self, path: str | Path) -> Path:
         """Write :meth:`vehicle_toml` to ``path`` atomically."""
-        from rotoropt._output import atomic_write_text, output_file
+        from rotoropt._util.output import atomic_write_text, output_file
 
         text = self.vehicle_toml()
         return atomic_write_text(output_file(path, what="vehicle file", suffixes=(".toml",)), text)

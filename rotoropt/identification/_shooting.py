@@ -17,11 +17,11 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from rotoropt._codegen import compile_function
-from rotoropt._fast_call import BoundFunction
-from rotoropt._integrators import RK4, explicit_rk_step
-from rotoropt._model import Model
-from rotoropt._rigid_body import STATE_NAMES
+from rotoropt._util.codegen import compile_function
+from rotoropt._util.fast_call import BoundFunction
+from rotoropt.model._integrators import RK4, explicit_rk_step
+from rotoropt.model._model import Model
+from rotoropt.physics._rigid_body import STATE_NAMES
 
 from ._log import FlightLog
 from ._unknowns import Unknowns
@@ -82,7 +82,7 @@ def motor_substeps(model: Model, dt: float) -> int:
     (``tau = -1 / (d Omega_dot / d Omega)`` at hover, from the model's exact Jacobian);
     at ``h = tau / 4`` RK4's error on the motor's decay is 1e-5 of the step's change,
     while a 100 Hz log of a 12 ms motor in one step would err by 2e-3 and bias the fit."""
-    from rotoropt._allocation import hover_rotor_speeds
+    from rotoropt.analysis._allocation import hover_rotor_speeds
 
     hover = hover_rotor_speeds(model)
     x = np.concatenate([np.zeros(12), hover])

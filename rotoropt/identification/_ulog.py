@@ -29,7 +29,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from rotoropt._frames import rotation_body_from_inertial
+from rotoropt.physics._frames import rotation_body_from_inertial
 
 from ._log import FlightLog, resample
 

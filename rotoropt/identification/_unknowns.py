@@ -1,7 +1,7 @@
 """Which entries of the model's parameter vector ``p`` a fit frees, and how.
 
 A fitted parameter ``theta_j`` drives a group of entries of ``p``
-(:mod:`rotoropt._parameters`): ``p[i] = ratio_i theta_j`` for every ``i`` of the group,
+(:mod:`rotoropt.model._parameters`): ``p[i] = ratio_i theta_j`` for every ``i`` of the group,
 with the ratios of the nominal values, so a shared ``k_thrust`` keeps the rotors'
 nominal proportions and the reported value is that of the group's first entry. Every
 other entry stays at its nominal (known) value.
@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rotoropt._parameters import ParameterLayout
+from rotoropt.model._parameters import ParameterLayout
 
 __all__ = ["FITTABLE", "Unknowns", "unknowns"]
 

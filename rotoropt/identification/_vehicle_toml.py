@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from rotoropt._vehicle import Vehicle
+from rotoropt.vehicle._parts import Vehicle
 
 __all__ = ["vehicle_toml"]
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import sys
 
-from ._cli_types import positive
+from rotoropt.cli._types import positive
 
 
 def register(commands) -> None:
@@ -45,10 +45,9 @@ def register(commands) -> None:
 
 
 def _identify(args) -> int:
-    from ._model import Model
-    from ._output import FIGURE_SUFFIXES, atomic_write_many, figure_format, output_file
-    from ._resolve import as_vehicle
-    from .identification import identify, read_log
+    from rotoropt._util.output import FIGURE_SUFFIXES, atomic_write_many, figure_format, output_file
+    from rotoropt.identification import identify, read_log
+    from rotoropt.model import Model, as_vehicle
 
     # Every destination and input is checked before the fit starts.
     out = None if args.out is None else output_file(args.out, what="--out", suffixes=(".toml",))
