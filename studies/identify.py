@@ -235,6 +235,23 @@ rotor-speed approximation, so the fit's robust errors come out 1.5-3 times large
 """
 
 
+def outside(rows: list[dict]) -> str:
+    """A sentence naming the estimates whose 95 % interval misses the true value."""
+    missed = [r for r in rows if abs(r["error_percent"]) > r["ci95_half_percent"]]
+    if not missed:
+        return "Every true value lies inside its 95 % interval."
+    parts = [
+        f"{r['parameter']} (error {r['error_percent']:+.2f} % against +-"
+        f"{r['ci95_half_percent']:.2f} %)"
+        for r in missed
+    ]
+    return (
+        "Outside its 95 % interval: " + ", ".join(parts) + ". The rotors' acceleration taken "
+        "from interval-mean speeds (see Logs) and turbulence inside a segment leave a bias of "
+        "this size that the robust errors do not fully cover."
+    )
+
+
 def page(summary: dict) -> str:
     rows = "\n".join(
         f"| {r['parameter']} | {r['true']:.5g} | {r['fitted']:.5g} | {r['error_percent']:+.2f} | "
@@ -260,6 +277,8 @@ in % of the value: robust (reported), Gauss-Newton, and expected before flying.
 | parameter | true | fitted | error % | robust | Gauss-Newton | expected | true inside 95 %? |
 |---|---|---|---|---|---|---|---|
 {rows}
+
+{outside(summary["parameters"])}
 
 Identifiability: {summary["identifiability"]}.
 Residual RMS (SI): {rms}.
@@ -329,6 +348,8 @@ against rotorpy's parameter file `rotorpy/vehicles/hummingbird_params.py`:
 | parameter | rotorpy file | fitted | error % | 95 % half-width % |
 |---|---|---|---|---|
 {table}
+
+{outside(rows)}
 """
 
 

@@ -220,3 +220,15 @@ def test_cli_refuses_bad_input_before_work(tmp_path, capsys):
     csv.write_text("time,x\n0,0\n")
     assert main(["identify", VEHICLE, str(csv), "--out", str(tmp_path / "f.txt")]) == 2
     assert "suffix" in capsys.readouterr().err
+
+
+def test_one_continuous_trajectory_agrees_with_free_segments(flight):
+    # continuity=True (one segment over the whole log, Bock's single-trajectory form) and
+    # the default free segments fit the same noiseless half second to the same kT: the
+    # data are one trajectory, so joining the segments changes nothing but the nodes
+    # (1e-3: the interval-mean error of the default test, spread over fewer unknowns).
+    log = log_from_flight(flight, rate=100.0).window(1.0, 1.5)
+    joined = identify(VEHICLE, log, fit=["k_thrust"], continuity=True, compiled=False)
+    free = identify(VEHICLE, log, fit=["k_thrust"], compiled=False)
+    assert joined.segment_samples == log.time.size and free.segment_samples == 25
+    np.testing.assert_allclose(joined.value, free.value, rtol=1e-3)
