@@ -235,7 +235,17 @@ rotor-speed approximation, so the fit's robust errors come out 1.5-3 times large
 """
 
 
-def outside(rows: list[dict]) -> str:
+TURBULENT = (
+    "The rotors' acceleration taken from interval-mean speeds (see Logs) and turbulence "
+    "inside a segment leave a bias of this size that the robust errors do not fully cover."
+)
+CALM = (
+    "The rotors' speeds reduced to interval means (see Logs) leave a bias of this size; "
+    "rotorpy's own integrator and controller add nothing the fit could absorb."
+)
+
+
+def outside(rows: list[dict], reason: str = TURBULENT) -> str:
     """A sentence naming the estimates whose 95 % interval misses the true value."""
     missed = [r for r in rows if abs(r["error_percent"]) > r["ci95_half_percent"]]
     if not missed:
@@ -245,11 +255,7 @@ def outside(rows: list[dict]) -> str:
         f"{r['ci95_half_percent']:.2f} %)"
         for r in missed
     ]
-    return (
-        "Outside its 95 % interval: " + ", ".join(parts) + ". The rotors' acceleration taken "
-        "from interval-mean speeds (see Logs) and turbulence inside a segment leave a bias of "
-        "this size that the robust errors do not fully cover."
-    )
+    return "Outside its 95 % interval: " + ", ".join(parts) + ". " + reason
 
 
 def page(summary: dict) -> str:
@@ -349,7 +355,7 @@ against rotorpy's parameter file `rotorpy/vehicles/hummingbird_params.py`:
 |---|---|---|---|---|
 {table}
 
-{outside(rows)}
+{outside(rows, CALM)}
 """
 
 
