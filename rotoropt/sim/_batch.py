@@ -45,6 +45,7 @@ def fly_batch(
     compiled: bool | None = None,
     threads: int = 2,
     integrator: str = "heun",
+    on_divergence: str = "raise",
 ) -> BatchResult:
     """Fly many PID flights together and return their outer-rate histories.
 
@@ -68,11 +69,18 @@ def fly_batch(
         As for :func:`rotoropt.fly`.
     threads : int
         CasADi ``map`` threads.
+    on_divergence : {"raise", "nan"}
+        ``"raise"``: a diverging flight stops the batch. ``"nan"``: its samples from the
+        first bad one on are NaN (state, energy, saturated time) and the other flights go
+        on (a Monte-Carlo sweep counts failures instead of stopping); the diverged flight
+        is restarted from its initial state behind the scenes, so that no NaN reaches
+        the shared Function.
 
     Raises
     ------
     SimulationError
-        When a flight diverges; the message names the flight, the time and the state.
+        When a flight diverges (``on_divergence="raise"``); the message names the
+        flight, the time and the state.
     """
     from rotoropt.model._simulate import first_bad_row
     from rotoropt.sim._setup import (
@@ -90,6 +98,8 @@ def fly_batch(
 
     if not (duration > 0 and math.isfinite(duration)):
         raise ValueError(f"duration = {duration!r}: must be a positive time in seconds")
+    if on_divergence not in ("raise", "nan"):
+        raise ValueError(f"on_divergence = {on_divergence!r}: use 'raise' or 'nan'")
     lists = {
         "vehicles": _as_list(vehicles, "vehicles"),
         "references": _as_list(references, "references"),
@@ -189,6 +199,7 @@ def fly_batch(
     states = [np.array(x).T]
     totals_hist = [np.zeros((2, count))]
     x_now, xc_now, tot_now = np.array(x).T, np.array(xc).T, np.zeros((2, count))
+    x0, xc0, dead = x_now.copy(), xc_now.copy(), np.zeros(count, dtype=bool)
     g_all = np.array([g.vector() for g in gain_list]).T
     pc_all = np.array([pick(models, b).parameters.values for b in range(count)]).T
     repeated: dict[int, tuple[np.ndarray, np.ndarray]] = {}
@@ -216,17 +227,23 @@ def fly_batch(
                 _columns(blocks["noise"], cols),
             )
         xs, xcs, tots = (_split(out[k], count, n_per) for k in range(3))
+        xs[:, dead], tots[:, dead] = np.nan, np.nan  # restarted behind the scenes
         # Flight-major rows: the first bad row belongs to the lowest-numbered bad flight.
-        bad = first_bad_row(xs.transpose(1, 2, 0).reshape(count * n_per, -1))
-        if bad is not None:
-            b, k = divmod(bad[0], n_per)
-            history = np.vstack([x_now[:, b], xs[:, b, :].T])
-            t = (start + np.arange(n_per + 1)) * loop.period_time
-            name = f"{pick(models, b).vehicle.name} (flight {b})"
-            raise_diverged(name, t, history, k + 1, bad[1])
+        rows, offset = xs.transpose(1, 2, 0).reshape(count * n_per, -1), 0
+        while (bad := first_bad_row(rows[offset:])) is not None:
+            b, k = divmod(offset + bad[0], n_per)
+            if on_divergence == "raise":
+                history = np.vstack([x_now[:, b], xs[:, b, :].T])
+                t = (start + np.arange(n_per + 1)) * loop.period_time
+                name = f"{pick(models, b).vehicle.name} (flight {b})"
+                raise_diverged(name, t, history, k + 1, bad[1])
+            dead[b] = True
+            xs[:, b, k:], tots[:, b, k:] = np.nan, np.nan
+            offset = (b + 1) * n_per
         states.append(xs)
         totals_hist.append(tots)
-        x_now, xc_now, tot_now = xs[:, :, -1], xcs[:, :, -1], tots[:, :, -1]
+        x_now, xc_now, tot_now = xs[:, :, -1].copy(), xcs[:, :, -1].copy(), tots[:, :, -1].copy()
+        x_now[:, dead], xc_now[:, dead], tot_now[:, dead] = x0[:, dead], xc0[:, dead], 0.0
     state = np.concatenate([states[0][:, :, None], *states[1:]], axis=2)
     totals = np.concatenate([totals_hist[0][:, :, None], *totals_hist[1:]], axis=2)
     return BatchResult(

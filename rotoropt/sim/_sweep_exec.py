@@ -1,0 +1,128 @@
+"""Where a sweep's chunks run: in this process, or on a Dask cluster.
+
+Both backends run the same :func:`run_chunk` on the same :class:`Task` objects, so a
+sample's result does not depend on the backend, the chunking or the number of workers.
+
+On Dask a task is a chunk of about a second of compute (tiny tasks drown the scheduler,
+whose overhead is some milliseconds per task). A worker process that dies loses only the
+chunk it was flying: the scheduler hands it to another worker. Such chunks, and those
+rerun after an exception (``retries``), are reported as retried; the count comes from
+the scheduler's own bookkeeping of each task (``suspicious``: workers that died while
+running it; ``retries`` left).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Callable, Sequence
+
+from ._sweep_run import ChunkResult, Task, run_chunk
+
+__all__ = ["run_tasks", "describe_scheduler"]
+
+_EXTRA = "pip install 'rotoropt[sweep]'"
+
+
+def describe_scheduler(scheduler) -> str:
+    """A short text for the result's attributes."""
+    if scheduler is None:
+        return "in-process"
+    if isinstance(scheduler, str):
+        return "dask LocalCluster" if scheduler == "dask" else f"dask {scheduler}"
+    return f"dask {type(scheduler).__name__}"
+
+
+def _progress_bar(total: int, enabled: bool):
+    if not enabled:
+        return None
+    try:
+        from tqdm import tqdm
+    except ImportError as error:  # pragma: no cover - the sweep extra installs tqdm
+        raise ImportError(f"progress=True needs tqdm: {_EXTRA}") from error
+    return tqdm(total=total, unit="flight", file=sys.stderr, desc="sweep")
+
+
+def run_tasks(
+    tasks: Sequence[Task],
+    on_result: Callable[[ChunkResult, bool], None],
+    *,
+    scheduler=None,
+    workers: int | None = None,
+    retries: int = 2,
+    progress: bool = False,
+) -> None:
+    """Run every task, calling ``on_result(result, retried)`` as each chunk finishes.
+
+    ``scheduler``: ``None`` (in this process), ``"dask"`` (a new ``LocalCluster`` of
+    ``workers`` single-threaded worker processes, closed at the end), a scheduler address
+    (``"tcp://host:8786"``), or a ``distributed.Client``.
+    """
+    bar = _progress_bar(sum(len(t.samples) for t in tasks), progress)
+    try:
+        if scheduler is None:
+            for task in tasks:
+                on_result(run_chunk(task), False)
+                if bar is not None:
+                    bar.update(len(task.samples))
+        else:
+            _run_dask(tasks, on_result, scheduler, workers, retries, bar)
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+def _client(scheduler, workers: int | None):
+    """``(client, owned)``: the Client to use and whether this call must close it."""
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError as error:
+        raise ImportError(f"scheduler={scheduler!r} needs dask.distributed: {_EXTRA}") from error
+    if isinstance(scheduler, Client):
+        return scheduler, False
+    if scheduler == "dask":
+        n = workers if workers is not None else (os.cpu_count() or 1)
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ValueError(f"workers = {workers!r}: must be an integer >= 1")
+        # One thread per worker process: a chunk is single-threaded (CasADi map without
+        # threads, one BLAS thread), so a process per core uses the cores without the GIL.
+        cluster = LocalCluster(
+            n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None
+        )
+        return Client(cluster), True
+    if isinstance(scheduler, str):
+        return Client(scheduler), True
+    raise ValueError(
+        f"scheduler = {scheduler!r}: use None (in-process), 'dask' (a LocalCluster), a "
+        "scheduler address or a distributed.Client"
+    )
+
+
+def _attempts(dask_scheduler, keys, retries):
+    """On the scheduler: whether each task ran more than once (died worker or retry)."""
+    out = {}
+    for key in keys:
+        ts = dask_scheduler.tasks.get(key)
+        out[key] = ts is not None and (ts.suspicious > 0 or ts.retries < retries)
+    return out
+
+
+def _run_dask(tasks, on_result, scheduler, workers, retries, bar) -> None:
+    from distributed import as_completed
+
+    client, owned = _client(scheduler, workers)
+    try:
+        futures = client.map(run_chunk, list(tasks), pure=False, retries=retries)
+        for future in as_completed(futures):
+            result = future.result()
+            retried = client.run_on_scheduler(_attempts, keys=[future.key], retries=retries)
+            on_result(result, bool(retried[future.key]))
+            future.release()  # results go to the caller or the store, not the cluster
+            if bar is not None:
+                bar.update(len(result.samples))
+    finally:
+        if owned:
+            cluster = client.cluster
+            client.close()
+            if cluster is not None:
+                cluster.close()
