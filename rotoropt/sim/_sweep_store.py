@@ -83,7 +83,8 @@ class Collector:
         )
         self.retried: set[int] = set()
         if store is not None:
-            self.dataset.to_zarr(store, mode="w", compute=False)
+            # Format 2: it has fixed-length strings (the labels) in its specification.
+            self.dataset.to_zarr(store, mode="w", compute=False, zarr_format=2)
 
     def add(self, result: ChunkResult, retried: bool) -> None:
         """Put one chunk's block in place."""
@@ -108,10 +109,10 @@ class Collector:
         region = {"case": slice(c, c + 1), "sample": slice(first, last)}
         dims = {name: self.dataset[name].dims for name in block}
         part = xr.Dataset({name: (dims[name], values[None]) for name, values in block.items()})
-        part.to_zarr(self.store, region=region)
+        part.to_zarr(self.store, region=region, zarr_format=2)
         if retried:
             flag = xr.Dataset({"retried": (("case",), np.array([True]))})
-            flag.to_zarr(self.store, region={"case": slice(c, c + 1)})
+            flag.to_zarr(self.store, region={"case": slice(c, c + 1)}, zarr_format=2)
 
     def finish(self):
         """The Dataset: in memory, or the zarr store opened lazily."""
@@ -122,9 +123,9 @@ class Collector:
         xr = _xarray()
         import zarr
 
-        group = zarr.open_group(self.store, mode="a")
+        group = zarr.open_group(self.store, mode="a", zarr_format=2)
         group.attrs["retried_cases"] = retried
-        zarr.consolidate_metadata(self.store)
+        zarr.consolidate_metadata(self.store, zarr_format=2)
         return xr.open_zarr(self.store)
 
 
