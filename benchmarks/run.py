@@ -161,6 +161,7 @@ SECTIONS = (
     Section("MPC solve time", _module_section("mpc")),
     Section("PID tuning", _module_section("tuning")),
     Section("Start-up time", _module_section("startup")),
+    Section("Sweeps", _module_section("sweep")),
 )
 
 

@@ -56,7 +56,32 @@ def test_short_setting(tmp_path, capsys):
     # Both MPCs track the calm Crazyflie circle to well under 1 cm (measured ~0.2 mm;
     # 3 mm leaves room for timing-independent numerical differences between machines).
     assert runs["lmpc"]["rmse"] < 3e-3 and runs["nmpc"]["rmse"] < 3e-3
+    # The Monte-Carlo block: the circle, every flown controller at both turbulence
+    # levels, statistics ordered (p5 <= median <= p95) and the seeds recorded.
+    mc = result["monte_carlo"]
+    assert mc["samples"] == 2 and mc["backend"] == "in-process"
+    assert {(c["controller"], c["turbulence"]) for c in mc["cases"]} == {
+        (k, level) for k in ("pid", "lmpc", "nmpc") for level in ("light", "moderate")
+    }
+    for case in mc["cases"]:
+        assert case["scenario"] == "circle" and case["samples"] == 2
+        assert 0.0 <= case["failure_rate"] <= 1.0
+        if case["failures"] < 2:
+            rmse = case["rmse"]
+            assert 0 < rmse["p5"] <= rmse["median"] <= rmse["p95"]
+    seeds = mc["seeds"]
+    assert len(seeds["disturbance_seeds"]) == 2 and seeds["seed"] == 0
+    assert all(0.9 <= m <= 1.1 for m in seeds["mass_scale"])
+    # MIL-F-8785C low altitude: sigma_w = 0.1 W20 (15 kt light, 30 kt moderate) and, at
+    # h = 10 ft, sigma_u = sigma_w / (0.177 + 0.000823 h)^0.4 = 1.963 sigma_w. The JSON
+    # rounds to 1 mm/s: tolerances of half that, and of the ratio's rounding.
+    for level, knots in (("light", 15.0), ("moderate", 30.0)):
+        sigma = mc["turbulence"][level]["sigma"]
+        assert abs(sigma[2] - 0.1 * knots * 0.514444) <= 5e-4
+        assert abs(sigma[0] / sigma[2] - 1 / (0.177 + 0.00823) ** 0.4) < 2e-3
+    assert (out / "figures" / "comparison_mc_circle.png").stat().st_size > 1000
     page = (out / "comparison.md").read_text()
+    assert "## Monte-Carlo" in page and "figures/comparison_mc_circle.png" in page
     assert "figures/comparison_circle.png" in page and "not run" in page
     assert (out / "figures" / "comparison_circle.png").stat().st_size > 1000
     assert (out / "figures" / "comparison_summary.png").stat().st_size > 1000

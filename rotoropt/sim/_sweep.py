@@ -27,7 +27,7 @@ __all__ = ["sweep"]
 PID_STEPS_PER_SECOND = 1.0e5
 """Vehicle-steps per second of one core in a compiled PID batch (docs/benchmarks.md,
 "Sweeps"): sizes the chunks of PID cases. Only the scheduling depends on it."""
-PYTHON_COST = {"lmpc": 0.05, "nmpc": 0.5}
+PYTHON_COST = {"lmpc": 0.08, "nmpc": 0.25}
 """Wall seconds per simulated second of one Python-controlled flight on one core (measured
 on the Crazyflie, docs/benchmarks.md); other factories count as ``nmpc``."""
 
