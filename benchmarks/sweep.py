@@ -58,7 +58,9 @@ def _worker_rss() -> float:
 
 def run(quick: bool = False) -> dict:
     """Measure; ``{"markdown", "figures", "rows"}``."""
-    from distributed import Client, LocalCluster
+    from distributed import Client
+
+    from rotoropt.sim._sweep_exec import local_cluster
 
     Dispersion, SweepCase, sweep = _api()
     flights = 400 if quick else 10_000
@@ -84,12 +86,8 @@ def run(quick: bool = False) -> dict:
     overheads, startup, memory = {}, {}, {}
     for workers in (1, 2):
         began = time.perf_counter()
-        with (
-            LocalCluster(
-                n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
-            ) as cluster,
-            Client(cluster) as client,
-        ):
+        # The cluster sweep(scheduler="dask") starts (no MALLOC_TRIM_THRESHOLD_).
+        with local_cluster(workers) as cluster, Client(cluster) as client:
             startup[workers] = time.perf_counter() - began
             sweep([case], samples=50 * workers, chunk=50, dispersion=dispersion, scheduler=client)
             timings = {}

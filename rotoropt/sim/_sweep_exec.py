@@ -72,10 +72,30 @@ def run_tasks(
             bar.close()
 
 
+def local_cluster(workers: int):
+    """A ``LocalCluster`` of ``workers`` single-threaded worker processes for sweeps.
+
+    One thread per worker process: a chunk is single-threaded (CasADi ``map`` without
+    threads, one BLAS thread), so a process per core uses the cores without the GIL. The
+    workers start without Dask's ``MALLOC_TRIM_THRESHOLD_=65536``: with it glibc hands
+    every large numpy buffer back to the OS at once, and the chunks (which allocate tens
+    of MB per call) ran 20-25 % slower than in this process (measured, docs/sweeps.md).
+    """
+    import dask
+    from distributed import LocalCluster
+
+    environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
+    environ.pop("MALLOC_TRIM_THRESHOLD_", None)
+    with dask.config.set({"distributed.nanny.pre-spawn-environ": environ}):
+        return LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
+        )
+
+
 def _client(scheduler, workers: int | None):
     """``(client, owned)``: the Client to use and whether this call must close it."""
     try:
-        from distributed import Client, LocalCluster
+        from distributed import Client
     except ImportError as error:
         raise ImportError(f"scheduler={scheduler!r} needs dask.distributed: {_EXTRA}") from error
     if isinstance(scheduler, Client):
@@ -84,12 +104,7 @@ def _client(scheduler, workers: int | None):
         n = workers if workers is not None else (os.cpu_count() or 1)
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
             raise ValueError(f"workers = {workers!r}: must be an integer >= 1")
-        # One thread per worker process: a chunk is single-threaded (CasADi map without
-        # threads, one BLAS thread), so a process per core uses the cores without the GIL.
-        cluster = LocalCluster(
-            n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None
-        )
-        return Client(cluster), True
+        return Client(local_cluster(n)), True
     if isinstance(scheduler, str):
         return Client(scheduler), True
     raise ValueError(
