@@ -38,11 +38,8 @@ _DURATION = 1.0
 
 
 def _api():
-    try:
-        from rotoropt.sim import Dispersion, SweepCase, sweep
-    except ImportError:
-        from rotoropt.sim._sweep import sweep
-        from rotoropt.sim._sweep_spec import Dispersion, SweepCase
+    from rotoropt.sim import Dispersion, SweepCase, sweep
+
     return Dispersion, SweepCase, sweep
 
 
@@ -60,19 +57,20 @@ def run(quick: bool = False) -> dict:
     """Measure; ``{"markdown", "figures", "rows"}``."""
     from distributed import Client
 
-    from rotoropt.sim._sweep_exec import local_cluster
+    from rotoropt.sim import sweep_cluster
 
     Dispersion, SweepCase, sweep = _api()
-    flights = 400 if quick else 10_000
-    reference = rotoropt.step((1.0, 0.0, -1.0), start=(0.0, 0.0, -1.0))
+    # Quick: 4 chunks of 20 short flights, to check that the section runs.
+    flights, chunk = (80, 20) if quick else (10_000, None)
+    reference = rotoropt.references.step((1.0, 0.0, -1.0), start=(0.0, 0.0, -1.0))
     case = SweepCase(_VEHICLE, reference, _DURATION, labels={"vehicle": _VEHICLE})
     dispersion = Dispersion(mass=0.1, inertia=0.15, k_thrust=0.05)
     steps = flights * int(round(_DURATION / 1e-3))
-    kwargs = {"samples": flights, "dispersion": dispersion}
+    kwargs = {"samples": flights, "dispersion": dispersion, "chunk": chunk}
     load_start = os.getloadavg()[0]
 
     # Warm-up in this process: the Model and the compiled loop (on-disk cache).
-    sweep([case], samples=50, dispersion=dispersion, threads=1)
+    sweep([case], samples=10, dispersion=dispersion, threads=1)
     rows, results = {}, {}
 
     for threads in (1, 2):
@@ -87,9 +85,10 @@ def run(quick: bool = False) -> dict:
     for workers in (1, 2):
         began = time.perf_counter()
         # The cluster sweep(scheduler="dask") starts (no MALLOC_TRIM_THRESHOLD_).
-        with local_cluster(workers) as cluster, Client(cluster) as client:
+        with sweep_cluster(workers) as cluster, Client(cluster) as client:
             startup[workers] = time.perf_counter() - began
-            sweep([case], samples=50 * workers, chunk=50, dispersion=dispersion, scheduler=client)
+            # Warm-up: one chunk per worker builds its Model and loads the compiled loop.
+            sweep([case], samples=2 * workers, chunk=1, dispersion=dispersion, scheduler=client)
             timings = {}
             results[f"dask {workers}"] = sweep([case], scheduler=client, timings=timings, **kwargs)
             rows[f"sweep on LocalCluster, {workers} worker{'s' * (workers > 1)}"] = (

@@ -60,6 +60,12 @@ _QUICK_FIGURES = {
         )
         for what in ("time per control step", "build")
     },
+    "sweeps": {
+        "sweep in-process, 1 thread",
+        "sweep in-process, 2 threads",
+        "sweep on LocalCluster, 1 worker",
+        "sweep on LocalCluster, 2 workers",
+    },
     "PID tuning": {
         "tune_pid wall, cold cache (compile)",
         "tune_pid wall, warm cache",

@@ -7,17 +7,15 @@ import numpy as np
 import pytest
 
 import rotoropt
-from rotoropt.sim import _sweep
-from rotoropt.sim._sweep import sweep
+from rotoropt.sim import Dispersion, SweepCase, _sweep, sweep, sweep_grid, sweep_summary
 from rotoropt.sim._sweep_run import METRICS
-from rotoropt.sim._sweep_spec import Dispersion, SweepCase, sample_draws, sweep_grid
-from rotoropt.sim._sweep_stats import sweep_summary
+from rotoropt.sim._sweep_spec import sample_draws
 
-HOLD = rotoropt.hold((0.0, 0.0, -1.0))
-STEP = rotoropt.step((0.5, 0.0, -1.0), start=(0.0, 0.0, -1.0))
+HOLD = rotoropt.references.hold((0.0, 0.0, -1.0))
+STEP = rotoropt.references.step((0.5, 0.0, -1.0), start=(0.0, 0.0, -1.0))
 WEATHER = rotoropt.Disturbances(
-    turbulence=rotoropt.Turbulence(0.5, airspeed=2.0, heading=0.0),
-    noise=rotoropt.SensorNoise(position=1e-3, attitude=1e-3),
+    turbulence=rotoropt.disturbances.Turbulence(0.5, airspeed=2.0, heading=0.0),
+    noise=rotoropt.disturbances.SensorNoise(position=1e-3, attitude=1e-3),
 )
 DISPERSION = Dispersion(mass=0.1, inertia=0.15, k_thrust=0.05)
 
@@ -122,7 +120,7 @@ def test_heavier_plants_sink_lighter_ones_climb():
 def test_divergence_is_a_failure_not_an_error(tmp_path):
     # A quadrotor that loses a rotor cannot hold its attitude: that case fails in every
     # sample, and the healthy case in the same sweep is unaffected.
-    failed = rotoropt.Disturbances(faults=(rotoropt.RotorFault(0, at=0.05),))
+    failed = rotoropt.Disturbances(faults=(rotoropt.disturbances.RotorFault(0, at=0.05),))
     cases = sweep_grid(
         vehicles="crazyflie",
         references={"hold": HOLD},
@@ -143,7 +141,7 @@ def test_divergence_is_a_failure_not_an_error(tmp_path):
 
 
 def test_fly_batch_nan_keeps_the_other_flights():
-    failed = rotoropt.Disturbances(faults=(rotoropt.RotorFault(0, at=0.05),))
+    failed = rotoropt.Disturbances(faults=(rotoropt.disturbances.RotorFault(0, at=0.05),))
     args = {"duration": 3.0, "threads": 1}
     batch = rotoropt.fly_batch(
         "crazyflie", HOLD, disturbances=[None, failed], on_divergence="nan", **args
@@ -152,7 +150,7 @@ def test_fly_batch_nan_keeps_the_other_flights():
     assert np.array_equal(batch.state[0], alone.state[0])
     bad = np.isnan(batch.state[1]).any(axis=1)
     assert bad.any() and not bad[0] and np.all(bad[np.argmax(bad) :])
-    with pytest.raises(rotoropt.SimulationError, match="flight 1"):
+    with pytest.raises(rotoropt.errors.SimulationError, match="flight 1"):
         rotoropt.fly_batch("crazyflie", HOLD, disturbances=[None, failed], **args)
 
 
@@ -205,6 +203,6 @@ def test_bad_descriptions():
         SweepCase("crazyflie", HOLD, 1.0, controller="mpc")
     with pytest.raises(ValueError, match="duration"):
         SweepCase("crazyflie", HOLD, -1.0)
-    late = rotoropt.Disturbances(faults=(rotoropt.RotorFault(0, at=5.0),))
+    late = rotoropt.Disturbances(faults=(rotoropt.disturbances.RotorFault(0, at=5.0),))
     with pytest.raises(ValueError, match=r"cases\[0\].*never happen"):
         sweep([SweepCase("crazyflie", HOLD, 1.0, disturbances=late)])

@@ -12,17 +12,16 @@ import pytest
 from distributed import Client, LocalCluster
 
 import rotoropt
-from rotoropt.sim._sweep import sweep
+from rotoropt.sim import Dispersion, SweepCase, sweep, sweep_grid
 from rotoropt.sim._sweep_run import METRICS
-from rotoropt.sim._sweep_spec import Dispersion, SweepCase, sweep_grid
 
 # Worker processes do not import this test module: send its functions by value.
 cloudpickle.register_pickle_by_value(sys.modules[__name__])
 
-HOLD = rotoropt.hold((0.0, 0.0, -1.0))
+HOLD = rotoropt.references.hold((0.0, 0.0, -1.0))
 WEATHER = rotoropt.Disturbances(
-    turbulence=rotoropt.Turbulence(0.5, airspeed=2.0, heading=0.0),
-    noise=rotoropt.SensorNoise(position=1e-3),
+    turbulence=rotoropt.disturbances.Turbulence(0.5, airspeed=2.0, heading=0.0),
+    noise=rotoropt.disturbances.SensorNoise(position=1e-3),
 )
 DISPERSION = Dispersion(mass=0.1, inertia=0.15, k_thrust=0.05)
 CASES = sweep_grid(

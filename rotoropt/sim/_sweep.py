@@ -144,7 +144,7 @@ def sweep(
         NaN for a diverged flight), ``status`` (0 ok, 1 diverged, 2 lost),
         ``failure_time`` and ``retried`` (per case; ``attrs["retried_cases"]``).
     """
-    from rotoropt._fly import check_flight_arguments
+    from rotoropt.sim._setup import check_flight_arguments
 
     began = time.perf_counter()
     cases = list(cases)

@@ -72,7 +72,7 @@ def run_tasks(
             bar.close()
 
 
-def local_cluster(workers: int):
+def sweep_cluster(workers: int):
     """A ``LocalCluster`` of ``workers`` single-threaded worker processes for sweeps.
 
     One thread per worker process: a chunk is single-threaded (CasADi ``map`` without
@@ -104,7 +104,7 @@ def _client(scheduler, workers: int | None):
         n = workers if workers is not None else (os.cpu_count() or 1)
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
             raise ValueError(f"workers = {workers!r}: must be an integer >= 1")
-        return Client(local_cluster(n)), True
+        return Client(sweep_cluster(n)), True
     if isinstance(scheduler, str):
         return Client(scheduler), True
     raise ValueError(

@@ -24,11 +24,11 @@ from functools import cache
 import casadi as ca
 import numpy as np
 
-from rotoropt._errors import SimulationError
-from rotoropt._frames import rotation_body_from_inertial
-from rotoropt._metrics import flight_metrics
-from rotoropt._resolve import as_model
-from rotoropt._threads import one_blas_thread
+from rotoropt._util.threads import one_blas_thread
+from rotoropt.errors import SimulationError
+from rotoropt.model._resolve import as_model
+from rotoropt.physics._frames import rotation_body_from_inertial
+from rotoropt.sim._metrics import flight_metrics
 
 from ._sweep_spec import SweepCase
 
@@ -154,7 +154,7 @@ def _stride(interval: float, output_dt: float, what: str) -> int:
 
 
 def _pid_flights(task: Task, model):
-    from rotoropt._fly_batch import fly_batch
+    from rotoropt.sim._batch import fly_batch
 
     case = task.case
     result = fly_batch(
@@ -185,7 +185,7 @@ def _pid_flights(task: Task, model):
 
 
 def _python_flights(task: Task, model):
-    from rotoropt._fly import fly
+    from rotoropt.sim._fly import fly
 
     case = task.case
     stride = _stride(task.dt, task.output_dt, "physics step dt")
@@ -224,11 +224,11 @@ def _controller(spec, model):
     key = (spec if isinstance(spec, str) else pickle.dumps(spec), model.vehicle)
     if key not in _CONTROLLERS:
         if spec == "lmpc":
-            from rotoropt._lmpc import LinearMpc
+            from rotoropt.mpc._linear import LinearMpc
 
             _CONTROLLERS[key] = LinearMpc(model)
         elif spec == "nmpc":
-            from rotoropt._nmpc import NonlinearMpc
+            from rotoropt.mpc._nonlinear import NonlinearMpc
 
             _CONTROLLERS[key] = NonlinearMpc(model)
         else:

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from rotoropt._disturbances import Disturbances, Mismatch
+from rotoropt.disturbances._models import Disturbances, Mismatch
 
 __all__ = ["SweepCase", "Dispersion", "sweep_grid", "sample_draws", "PYTHON_CONTROLLERS"]
 

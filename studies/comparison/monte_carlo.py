@@ -46,13 +46,13 @@ _AIRSPEED = 2.0
 _W20_KNOTS = {"light": 15.0, "moderate": 30.0}
 
 
-def turbulence(level: str) -> rotoropt.Turbulence:
+def turbulence(level: str) -> rotoropt.disturbances.Turbulence:
     """MIL-F-8785C low-altitude Dryden turbulence at h = 10 ft, ``light`` or ``moderate``."""
     h = _ALTITUDE_FT
     sigma_w = 0.1 * _W20_KNOTS[level] * _KNOT
     sigma_u = sigma_w / (0.177 + 0.000823 * h) ** 0.4
     length_u = h / (0.177 + 0.000823 * h) ** 1.2 * _FT
-    return rotoropt.Turbulence(
+    return rotoropt.disturbances.Turbulence(
         (sigma_u, sigma_u, sigma_w),
         length_scale=(length_u, length_u, h * _FT),
         airspeed=_AIRSPEED,
@@ -61,7 +61,9 @@ def turbulence(level: str) -> rotoropt.Turbulence:
 
 
 WEATHER = ("light", "moderate")
-SENSOR_NOISE = rotoropt.SensorNoise(position=2e-3, velocity=1e-2, attitude=2e-3, rates=5e-3)
+SENSOR_NOISE = rotoropt.disturbances.SensorNoise(
+    position=2e-3, velocity=1e-2, attitude=2e-3, rates=5e-3
+)
 MC_METRICS = (
     "rmse",
     "steady_rmse",
@@ -76,13 +78,8 @@ MC_METRICS = (
 
 
 def _sweep_api():
-    # rotoropt.sim.sweep (the public entry) once the layered package has landed.
-    try:
-        from rotoropt.sim import Dispersion, SweepCase, sweep, sweep_summary
-    except ImportError:
-        from rotoropt.sim._sweep import sweep
-        from rotoropt.sim._sweep_spec import Dispersion, SweepCase
-        from rotoropt.sim._sweep_stats import sweep_summary
+    from rotoropt.sim import Dispersion, SweepCase, sweep, sweep_summary
+
     return Dispersion, SweepCase, sweep, sweep_summary
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from rotoropt import Aero
+from rotoropt.vehicle import Aero
 
 from .controllers import CONTROLLERS
 from .monte_carlo import (
