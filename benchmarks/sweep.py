@@ -123,6 +123,11 @@ def run(quick: bool = False) -> dict:
                    rate, rate, rate, 1)
         )  # fmt: skip
     two = steps / rows["sweep on LocalCluster, 2 workers"][0] / 2 / base
+    # On a loaded machine two processes do not get two cores: the same-run ratio to the
+    # in-process sweep on 2 threads shows what the cluster itself costs.
+    same_cores = (
+        rows["sweep in-process, 2 threads"][0] / rows["sweep on LocalCluster, 2 workers"][0]
+    )
     chunks = rows["sweep on LocalCluster, 2 workers"][2]["chunks"]
     lines = [
         f"{flights:,} PID flights ({_VEHICLE} preset, 1 m step, 1 s at 1 kHz, BLDC motors, "
@@ -142,7 +147,9 @@ def run(quick: bool = False) -> dict:
         f"0.8 for the 2-worker LocalCluster on >= 10,000 flights: {two:.2f}, "
         f"{'met' if two >= 0.8 and flights >= 10_000 else 'not met'}"
         f"{'' if flights >= 10_000 else ' (quick run: too few flights to judge)'}. "
-        f"Every backend gave the same metrics bit for bit: {same}.",
+        f"The 2-worker cluster against the in-process sweep on 2 threads (the same cores, "
+        f"the same run): {same_cores:.2f}. Every backend gave the same metrics bit for bit: "
+        f"{same}.",
         "",
         f"Scheduler overhead per chunk (workers x wall - compute, over the chunks): "
         f"{1e3 * overheads[1]:.1f} ms with 1 worker, {1e3 * overheads[2]:.1f} ms with 2 "

@@ -21,7 +21,8 @@ __all__ = ["add_arguments", "main", "run_study"]
 _SHORT_OUT = "comparison-short"
 _SAMPLES = {True: 50, False: 2}
 """Monte-Carlo samples: --full flies 8 scenarios x 4 controllers x 2 turbulence levels x 50
-(about 30 min on 2 cores, docs/sweeps.md); the short setting 2 on the circle."""
+(about 20 min on 2 idle cores, 40 on this shared machine: docs/sweeps.md); the short
+setting 2 on the circle."""
 _SHORT_MC = {"scenarios": ("circle",), "duration": 1.5}
 """The short setting's Monte-Carlo: the acceptance circle, flights cut to 1.5 s."""
 
@@ -161,7 +162,7 @@ def run_study(args: argparse.Namespace) -> int:
     mc_chosen = chosen if args.full or args.only else [
         s for s in chosen if s.name in _SHORT_MC["scenarios"]
     ]  # fmt: skip
-    backend = "in-process" if scheduler is None else f"Dask ({scheduler})"
+    backend = {None: "in-process", "dask": "Dask LocalCluster"}.get(scheduler, f"Dask {scheduler}")
     progress(
         f"Monte-Carlo: {len(mc_chosen)} scenarios x controllers x 2 turbulence levels x "
         f"{samples} samples, {backend}"

@@ -129,7 +129,7 @@ def mc_markdown(chosen, dataset, keys, summary, *, wall_time: float, backend: st
     lines = [
         "## Monte-Carlo",
         "",
-        f"Every scenario and controller flown {n} times at each turbulence level "
+        f"Every scenario and controller flown {n} time{'s' * (n != 1)} at each turbulence level "
         f"(`rotoropt.sim.sweep`, {backend}, {wall_time:.0f} s wall time). Each sample is a "
         f"plant dispersed uniformly by mass +-{100 * DISPERSION['mass']:.0f} %, inertia "
         f"+-{100 * DISPERSION['inertia']:.0f} % and thrust coefficient "
