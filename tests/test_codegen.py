@@ -2,6 +2,7 @@
 Python loop over the same period Function agree; the disk cache is keyed by the code."""
 
 import os
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -147,3 +148,17 @@ def test_rotor_inertia_on_and_off_never_share_a_library(model):
         outputs.append(out)
     assert len(libraries) == 2
     assert np.max(np.abs(outputs[0][9:12] - outputs[1][9:12])) > 1e-3
+
+
+def test_generated_code_never_lands_in_the_working_directory(tmp_path, monkeypatch):
+    """Threads generate code at once (the sweep's workers): the generator writes into its
+    own folder, so the working directory, shared by all threads, stays untouched."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    monkeypatch.chdir(tmp_path)
+    x = ca.SX.sym("x")
+    functions = [ca.Function(f"square_{k}", [x], [x**2 + k]) for k in range(8)]
+    with ThreadPoolExecutor(4) as pool:
+        sources = list(pool.map(_codegen.generate_code, functions))
+    assert all(f"square_{k}" in source for k, source in enumerate(sources))
+    assert list(tmp_path.iterdir()) == [] and Path.cwd() == tmp_path

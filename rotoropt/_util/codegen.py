@@ -69,17 +69,14 @@ def _compiler_identity(cc: str, native: bool) -> str:
 
 def generate_code(function: ca.Function) -> str:
     """The C source of ``function`` (with its name as the entry point)."""
+    # The generator writes into the folder given as its prefix, never into the working
+    # directory (a chdir would race with other threads generating code).
     with tempfile.TemporaryDirectory() as tmp:
         name = f"{function.name()}.c"
-        cwd = os.getcwd()
-        os.chdir(tmp)
-        try:
-            generator = ca.CodeGenerator(name, {"with_header": False})
-            generator.add(function)
-            generator.generate()
-        finally:
-            os.chdir(cwd)
-        return (Path(tmp) / name).read_text()
+        generator = ca.CodeGenerator(name, {"with_header": False})
+        generator.add(function)
+        written = generator.generate(tmp + os.sep)
+        return Path(written).read_text()
 
 
 def compile_function(
