@@ -56,13 +56,19 @@ from rotoropt.mpc._config import (
     wrap_expr,
 )
 from rotoropt.mpc._health import health_plan
-from rotoropt.mpc._qp import CondensedQp
+from rotoropt.mpc._qp import CondensedQp, QpAnswer
 from rotoropt.mpc._records import MpcStep
 from rotoropt.mpc._records import internals as mpc_internals
 from rotoropt.physics._frames import rot_z
 from rotoropt.vehicle._parts import Vehicle
+from rotoropt.mpc._ltv import LINEARISATIONS, PlanProblem, heading_step
+from rotoropt.mpc._unconstrained import RowCheck, check_rows
 
-__all__ = ["LinearMpc", "MpcStep"]
+__all__ = ["LinearMpc", "MpcStep", "SOLVERS"]
+
+SOLVERS = ("auto", "osqp")
+"""How :class:`LinearMpc` solves its QP: ``"auto"`` the unconstrained answer when it meets
+every row (exact; :mod:`rotoropt.mpc._unconstrained`), else OSQP; ``"osqp"`` OSQP always."""
 
 # OSQP adapts rho (a refactorisation, about 0.2 ms) only within a solve that has run this
 # many iterations: smooth steps (5 iterations from the shifted warm start) keep the
@@ -91,6 +97,15 @@ class LinearMpc:
         Compile the per-step reference Function to C (cached on disk; about 6 us less
         per step): ``None`` when a compiler is present, ``True`` to require one,
         ``False`` for CasADi's SX virtual machine.
+    linearisation : {"hover", "plan"}
+        ``"hover"`` (default): one linearisation at hover, the QP's matrices fixed.
+        ``"plan"``: linear time-varying, re-linearised every step along the previous plan
+        shifted by one step with the model's CasADi Jacobians (:mod:`rotoropt.mpc._ltv`);
+        markedly better far from hover (fast circle), several times slower per step.
+    solver : {"auto", "osqp"}
+        ``"auto"`` (default): the unconstrained minimiser when it meets every row (then
+        it is the QP's exact answer), OSQP when a row would be violated. ``"osqp"``:
+        OSQP every step (to its tolerance).
 
     Notes
     -----
@@ -111,7 +126,16 @@ class LinearMpc:
         config: MpcConfig | None = None,
         reference=None,
         compiled: bool | None = None,
+        linearisation: str = "hover",
+        solver: str = "auto",
     ) -> None:
+        if linearisation not in LINEARISATIONS:
+            raise ValueError(
+                f"linearisation = {linearisation!r}: must be one of {', '.join(LINEARISATIONS)}"
+            )
+        if solver not in SOLVERS:
+            raise ValueError(f"solver = {solver!r}: must be one of {', '.join(SOLVERS)}")
+        self.linearisation, self.solver = linearisation, solver
         model = as_model(vehicle_or_model, name="vehicle_or_model")
         self.model = model
         self.config = config = config or MpcConfig()
@@ -147,9 +171,20 @@ class LinearMpc:
         vectors, self.compiled = compiled_or_vm(self._vector_function(), compiled)
         self._vectors = BufferedFunction(vectors)
         self._gradient, self._free = self._vector_matrices(self._gq)
-        # (QP, gradient matrix) with and without the yaw error in the cost (see
-        # set_rotor_health); the yaw-free pair is built the first time it is needed.
-        self._variants = {True: (self._qp, self._gradient)}
+        # (QP, gradient matrix, row check) with and without the yaw error in the cost (see
+        # set_rotor_health); the yaw-free triple is built the first time it is needed.
+        self._variants = {True: (self._qp, self._gradient, self._row_check(self._hessian))}
+        self._plan_problem = None
+        if linearisation == "plan":
+            self._plan_problem = PlanProblem(
+                hover,
+                config.horizon,
+                config.soft_matrix(hover.n_states) / self._soft_limits[:, None],
+                {True: (q, self.terminal), False: self._yaw_free_weights()},
+                config.weights.input,
+                hover.lag.voltage_rows()[:2] if hover.lag is not None else None,
+                compiled,
+            )
         self.reset()
 
     def set_rotor_health(self, health: np.ndarray) -> None:
@@ -164,11 +199,14 @@ class LinearMpc:
         yaw = self.health.yaw_authority
         if yaw not in self._variants:
             self._variants[yaw] = self._yaw_free_variant()
-        qp, gradient = self._variants[yaw]
+        qp, gradient, check = self._variants[yaw]
         if qp is not self._qp:
             qp.reset()
             self._qp, self._gradient = qp, gradient
+        self._check = check if self.solver == "auto" else None
         self._qp.set_box(self.health.low, self.health.high, self.health.failed)
+        self._row_bounds = self._bounds(self.health)
+        check.set_bounds(*self._row_bounds)
         self._vectors.args[-3][:] = self.health.feedforward.ravel(order="F")
         self._vectors.args[-2][:] = self.health.offset
         self._vectors.args[-1][:] = self.health.pinned
@@ -211,21 +249,48 @@ class LinearMpc:
         gq = self._gamma.T @ q_bar
         return gq, gq @ self._gamma + np.kron(np.eye(horizon), r)
 
-    def _yaw_free_variant(self) -> tuple[CondensedQp, np.ndarray]:
-        """The QP and gradient matrix with the yaw error out of the cost (stage and
-        terminal weights' yaw row and column zero)."""
+    def _yaw_free_weights(self) -> tuple[np.ndarray, np.ndarray]:
+        """Stage and terminal weights with the yaw error out of the cost."""
         q, terminal = self._q_stage.copy(), self.terminal.copy()
         q[8, :] = q[:, 8] = terminal[8, :] = terminal[:, 8] = 0.0
-        gq, hessian = self._weighted(q, terminal, self._r_stage)
-        return self._setup_solver(hessian), self._vector_matrices(gq)[0]
+        return q, terminal
 
-    def _setup_solver(self, hessian: np.ndarray) -> CondensedQp:
+    def _yaw_free_variant(self) -> tuple[CondensedQp, np.ndarray, RowCheck]:
+        """The QP, gradient matrix and row check with the yaw error out of the cost (stage
+        and terminal weights' yaw row and column zero)."""
+        gq, hessian = self._weighted(*self._yaw_free_weights(), self._r_stage)
+        gradient = self._vector_matrices(gq)[0]
+        return self._setup_solver(hessian), gradient, self._row_check(hessian, gradient)
+
+    def _row_check(self, hessian: np.ndarray, gradient: np.ndarray | None = None) -> RowCheck:
+        """The unconstrained answer and its row check for the hover QP (``z`` -> plan)."""
+        gradient = self._gradient if gradient is None else gradient
+        rows = np.vstack(
+            [self._soft_scale[:, None] * (self._soft @ self._gamma), self._volt_matrix]
+        )
+        free = np.zeros((len(rows), gradient.shape[1]))
+        free[:, : self._free.shape[1]] = self._free
+        return RowCheck(hessian, gradient, rows, free)
+
+    def _bounds(self, health) -> tuple[np.ndarray, ...]:
+        """``(box low, box high, row low, row high)`` of the plan and the rows for a
+        health plan: soft rows +-1 (relative), voltage rows released for failed rotors."""
+        horizon, n_c = self.config.horizon, len(self._soft)
+        row_low, row_high = [-np.ones(n_c)], [np.ones(n_c)]
+        if self.hover.lag is not None:
+            free = np.tile(health.failed, horizon)
+            row_low.append(np.where(free, -np.inf, self._volt_bounds[0]))
+            row_high.append(np.where(free, np.inf, self._volt_bounds[1]))
+        box = (np.tile(health.low, horizon), np.tile(health.high, horizon))
+        return (*box, np.concatenate(row_low), np.concatenate(row_high))
+
+    def _setup_solver(self, hessian: np.ndarray, soft=None, volt=None) -> CondensedQp:
         cfg, horizon = self.config, self.config.horizon
         volt_bounds = self._volt_bounds if self.hover.lag is not None else None
         return CondensedQp(
             hessian,
-            self._soft_scale[:, None] * (self._soft @ self._gamma),
-            self._volt_matrix,
+            self._soft_scale[:, None] * (self._soft @ self._gamma) if soft is None else soft,
+            self._volt_matrix if volt is None else volt,
             horizon=horizon,
             rows_per_step=len(self._soft) // horizon,
             box=(self._s_low, self._s_high),
@@ -260,6 +325,8 @@ class LinearMpc:
         self._limited = 0
         self._time_limited = 0
         self.last_step: MpcStep | None = None
+        self._osqp_warm = True
+        self._ltv_last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._qp.reset()
         self.set_rotor_health(np.ones(self.n_rotors))
 
@@ -313,7 +380,10 @@ class LinearMpc:
             now[9:12],
             *rotors,
         )
-        predicted = ca.DM(hover.a) @ x_prev + ca.DM(hover.b) @ s_prev + ca.DM(hover.e) @ d
+        if self.linearisation == "plan":  # the model's own step, as the plan predicts
+            predicted = heading_step(self.model, hover, self.config.dt)(x_prev, s_prev, d)
+        else:
+            predicted = ca.DM(hover.a) @ x_prev + ca.DM(hover.b) @ s_prev + ca.DM(hover.e) @ d
         rows_idx = list(DISTURBANCE_ROWS)
         innovation = (measured - predicted)[rows_idx]
         d_new = d + alpha * ca.DM(np.linalg.pinv(hover.e[rows_idx])) @ innovation
@@ -355,9 +425,7 @@ class LinearMpc:
         (z,) = self._vectors(state[:12], s_meas, rows.ravel(), *previous, self.disturbance, alpha)
         nx = self.n_states
         x0, disturbance = z[:nx].copy(), z[nx : nx + 6].copy()
-        free = self._free @ z[: nx + 6]
-        n_c = self._n_c
-        answer = self._qp.solve(self._gradient @ z, free[:n_c], free[n_c:])
+        answer = self._solve_qp(z) if self._plan_problem is None else self._solve_plan(z)
         plan = answer.plan
         self._limited += answer.capped
         self._time_limited += answer.time_limited
@@ -388,10 +456,66 @@ class LinearMpc:
             failed=failed,
         )
 
+    def _solve_qp(self, z: np.ndarray) -> QpAnswer:
+        """The hover QP: the unconstrained answer if it meets every row, else OSQP."""
+        if self._check is not None:
+            flat = self._check.solve(z)
+            if flat is not None:
+                self._osqp_warm = False
+                return self._unconstrained(flat)
+        if not self._osqp_warm:  # the last answer was not OSQP's: start it from that one
+            self._qp.seed(self._plan)
+            self._osqp_warm = True
+        free = self._free @ z[: self.n_states + 6]
+        n_c = self._n_c
+        return self._qp.solve(self._gradient @ z, free[:n_c], free[n_c:])
+
+    def _solve_plan(self, z: np.ndarray) -> QpAnswer:
+        """The QP linearised along the shifted previous plan (``linearisation="plan"``)."""
+        horizon, n, nx = self.config.horizon, self.n_rotors, self.n_states
+        x0, d = z[:nx], z[nx : nx + 6]
+        x_ref, s_ref = z[nx + 6 : nx + 6 + horizon * nx], z[nx + 6 + horizon * nx :]
+        if self._previous is None:  # no plan yet: linearise along the input references
+            u_bar = s_ref.reshape(horizon, n)
+        else:
+            u_bar = np.vstack([self._plan[1:], self._plan[-1:]])
+        u_bar = np.minimum(np.maximum(u_bar, self.health.low), self.health.high)
+        yaw = self.health.yaw_authority
+        hessian, gradient, rows, free, x_bar, gamma = self._plan_problem.build(
+            x0, d, x_ref, s_ref, u_bar, yaw
+        )
+        self._ltv_last = (x_bar, gamma.reshape(horizon * nx, horizon * n), u_bar.ravel())
+        if self.solver == "auto":
+            flat = -scipy.linalg.cho_solve(scipy.linalg.cho_factor(hessian), gradient)
+            box_low, box_high, row_low, row_high = self._row_bounds
+            low, high = np.concatenate([box_low, row_low]), np.concatenate([box_high, row_high])
+            if check_rows(flat, rows, free, low, high):
+                return self._unconstrained(flat)
+        n_c = self._n_c
+        qp = self._setup_solver(hessian, rows[:n_c], rows[n_c:])
+        qp.set_box(self.health.low, self.health.high, self.health.failed)
+        qp.seed(self._plan)
+        return qp.solve(gradient, free[:n_c], free[n_c:])
+
+    def _unconstrained(self, flat: np.ndarray) -> QpAnswer:
+        return QpAnswer(
+            plan=flat.reshape(self.config.horizon, self.n_rotors).copy(),
+            sigma=np.zeros(self.config.horizon),
+            status="solved",  # exactly: the unconstrained answer meets every row
+            capped=False,
+            time_limited=False,
+            iterations=0,
+            residual=0.0,
+        )
+
     def prediction(self, step: MpcStep) -> np.ndarray:
-        """The linear model's predicted states ``x_1..x_N`` (N, 12 or 12 + n) for a plan."""
-        free = self._phi @ step.x0 + self._psi @ step.disturbance
+        """The linear model's predicted states ``x_1..x_N`` (N, 12 or 12 + n) for a plan
+        (with ``linearisation="plan"``: the model of the last step solved)."""
         shape = (self.config.horizon, self.n_states)
+        if self._ltv_last is not None:
+            x_bar, gamma, u_bar = self._ltv_last
+            return (x_bar + gamma @ (step.inputs.ravel() - u_bar)).reshape(shape)
+        free = self._phi @ step.x0 + self._psi @ step.disturbance
         return (free + self._gamma @ step.inputs.ravel()).reshape(shape)
 
     def statistics(self) -> MpcStatistics:

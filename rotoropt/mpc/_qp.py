@@ -164,6 +164,12 @@ class CondensedQp:
         with solver_output_to_log():
             self._solver.update_settings(rho=self._rho)
 
+    def seed(self, plan: np.ndarray) -> None:
+        """Warm start from a plan (N, n) found without OSQP (the unconstrained answer),
+        shifted by one step, zero slacks; the duals of the L1 slack weight as at a reset."""
+        x = np.concatenate([np.asarray(plan, dtype=float).ravel(), np.zeros(self.horizon)])
+        self._warm = (x[self._shift_x], self._y0)
+
     def solve(self, gradient, soft_free, volt_free) -> QpAnswer:
         """Solve with the gradient in ``S`` and the input-free parts of the soft and the
         voltage rows; warm-started from the last answer shifted by one step."""

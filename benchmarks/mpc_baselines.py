@@ -1,0 +1,182 @@
+"""The linear MPC's speed baselines (issue #11, point 6): the same step, another QP route.
+
+Both are :class:`rotoropt.LinearMpc` with only the QP solve replaced, so the reference
+preview, the disturbance estimate, the references and the bookkeeping are the same code
+and the timings differ by the QP route alone:
+
+- :class:`SparseOsqpMpc`: OSQP on the sparse (non-condensed) formulation of the same QP,
+  states and commands both variables, the dynamics as equality rows; same cost, soft
+  rows with one relative slack per step, voltage rows, box, the same OSQP settings and
+  the same shifted warm start (primal and dual).
+- :class:`TinyMpcMpc`: TinyMPC's Python package (optional, pip ``tinympc``) on the
+  problem without the soft and voltage rows it has no form for: the hover model's ``A``,
+  ``B``, the diagonal stage weights, the input box, the same references. Its terminal
+  weight is its own infinite-horizon Riccati solution, and its prediction has no
+  disturbance term (``fdyn`` is fixed at set-up), so the estimate acts only through the
+  references.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+import rotoropt
+from rotoropt._mpc_qp import QpAnswer  # the QP answer the MPC's bookkeeping reads
+from rotoropt._osqp_call import report, solver_output_to_log
+
+__all__ = ["SparseOsqpMpc", "TinyMpcMpc"]
+
+_INFINITY = 1e30
+
+
+def _shift(offset: int, width: int, count: int) -> np.ndarray:
+    last = np.arange(width * (count - 1), width * count)
+    return offset + np.concatenate([np.arange(width, width * count), last])
+
+
+class SparseOsqpMpc(rotoropt.LinearMpc):
+    """:class:`rotoropt.LinearMpc` whose QP is OSQP on the sparse formulation."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs.setdefault("solver", "osqp")
+        super().__init__(*args, **kwargs)
+        self._sparse_setup()
+
+    def _sparse_setup(self) -> None:
+        hover, cfg = self.hover, self.config
+        horizon, n, nx = cfg.horizon, self.n_rotors, self.n_states
+        n_x, n_u, n_s = nx * horizon, n * horizon, horizon
+        self._sizes = (n_x, n_u, n_s)
+        q_bar = sp.block_diag([self._q_stage] * (horizon - 1) + [self.terminal])
+        r_bar = cfg.weights.input * sp.identity(n_u)
+        hessian = sp.block_diag([q_bar, r_bar, cfg.weights.slack * sp.identity(n_s)], "csc")
+        # Dynamics x_{k+1} - A x_k - B u_k = E d (x_0 on the right-hand side of row 0).
+        shift = sp.kron(sp.eye(horizon, k=-1), hover.a)
+        dynamics = sp.hstack([sp.identity(n_x) - shift, -sp.kron(sp.identity(horizon), hover.b),
+                              sp.csc_matrix((n_x, n_s))])  # fmt: skip
+        c = cfg.soft_matrix(nx) / self._soft_limits[:, None]
+        soft = sp.kron(sp.identity(horizon), c)
+        spread = sp.kron(sp.identity(horizon), np.ones((len(c), 1)))
+        zeros_u = sp.csc_matrix((soft.shape[0], n_u))
+        blocks = [
+            dynamics,
+            sp.hstack([soft, zeros_u, -spread]),
+            sp.hstack([soft, zeros_u, spread]),
+            sp.hstack([sp.csc_matrix((n_s, n_x + n_u)), sp.identity(n_s)]),
+        ]
+        n_c = soft.shape[0]
+        volt_low = volt_high = np.zeros(0)
+        if hover.lag is not None:
+            a_c, a_s, low, high = hover.lag.voltage_rows()
+            # v_k = a_c u_k + a_s s_k: s_0 measured (in the bounds), s_k of x_k (k >= 1).
+            pick = sp.kron(
+                sp.eye(horizon, k=-1), sp.hstack([sp.csc_matrix((n, 12)), sp.diags(a_s)])
+            )
+            blocks.append(sp.hstack([pick, sp.kron(sp.identity(horizon), sp.diags(a_c)),
+                                     sp.csc_matrix((n_u, n_s))]))  # fmt: skip
+            volt_low, volt_high = np.tile(low, horizon), np.tile(high, horizon)
+        blocks.append(sp.hstack([sp.csc_matrix((n_u, n_x)), sp.identity(n_u),
+                                 sp.csc_matrix((n_u, n_s))]))  # fmt: skip
+        matrix = sp.vstack(blocks, format="csc")
+        inf, one = np.full(n_c, _INFINITY), np.ones(n_c)
+        box_low, box_high = np.tile(self._s_low, horizon), np.tile(self._s_high, horizon)
+        self._low = np.concatenate([np.zeros(n_x), -inf, -one, np.zeros(n_s), volt_low, box_low])
+        self._high = np.concatenate([np.zeros(n_x), one, inf, np.full(n_s, _INFINITY), volt_high,
+                                     box_high])  # fmt: skip
+        self._volt_bounds_sparse = (volt_low, volt_high)
+        self._q = np.concatenate([np.zeros(n_x + n_u), np.full(n_s, cfg.weights.slack_linear)])
+        self._q_bar, self._r_in = q_bar.tocsr(), cfg.weights.input
+        settings = cfg.osqp_settings(check_termination=1)
+        settings.update(adaptive_rho=True, adaptive_rho_interval=50)
+        self._sparse = osqp.OSQP()
+        with solver_output_to_log():
+            self._sparse.setup(sp.triu(hessian, format="csc"), self._q, matrix, self._low,
+                               self._high, **settings)  # fmt: skip
+        self._core = self._sparse._solver
+        n_v = len(volt_low)
+        self._rows = (n_x, n_c, n_s, n_v)
+        self._shift_x = np.concatenate([_shift(0, nx, horizon), _shift(n_x, n, horizon),
+                                        _shift(n_x + n_u, 1, horizon)])  # fmt: skip
+        pieces = [_shift(0, nx, horizon), _shift(n_x, len(c), horizon),
+                  _shift(n_x + n_c, len(c), horizon), _shift(n_x + 2 * n_c, 1, horizon)]  # fmt: skip
+        if n_v:
+            pieces.append(_shift(n_x + 2 * n_c + n_s, n, horizon))
+        pieces.append(_shift(n_x + 2 * n_c + n_s + n_v, n, horizon))
+        self._shift_y = np.concatenate(pieces)
+        self._y0 = np.zeros(len(self._low))
+        self._y0[n_x + 2 * n_c : n_x + 2 * n_c + n_s] = -cfg.weights.slack_linear
+        self._warm_sparse = (np.zeros(len(self._q)), self._y0)
+
+    def reset(self, *args, **kwargs) -> None:
+        super().reset(*args, **kwargs)
+        if hasattr(self, "_sparse"):
+            self._warm_sparse = (np.zeros(len(self._q)), self._y0)
+
+    def _solve_qp(self, z: np.ndarray) -> QpAnswer:
+        hover, horizon, n, nx = self.hover, self.config.horizon, self.n_rotors, self.n_states
+        n_x, n_u, n_s = self._sizes
+        x0, d = z[:nx], z[nx : nx + 6]
+        x_ref, s_ref = z[nx + 6 : nx + 6 + n_x], z[nx + 6 + n_x :]
+        self._q[:n_x] = -(self._q_bar @ x_ref)
+        self._q[n_x : n_x + n_u] = -self._r_in * s_ref
+        rhs = np.tile(hover.e @ d, horizon)
+        rhs[:nx] += hover.a @ x0
+        self._low[:n_x] = self._high[:n_x] = rhs
+        _, n_c, _, n_v = self._rows
+        if n_v:
+            v0 = n_x + 2 * n_c + n_s
+            a_s = hover.lag.voltage_rows()[1]
+            self._low[v0 : v0 + n] = self._volt_bounds_sparse[0][:n] - a_s * x0[12:]
+            self._high[v0 : v0 + n] = self._volt_bounds_sparse[1][:n] - a_s * x0[12:]
+        with solver_output_to_log():
+            self._core.update_data_vec(q=self._q, l=self._low, u=self._high)
+            self._core.warm_start(*self._warm_sparse)
+            self._core.solve()
+        info, x, y = self._core.info, self._core.solution.x, self._core.solution.y
+        solved = report(info, None)
+        plan = None
+        if solved.usable and np.isfinite(x).all():
+            self._warm_sparse = (x[self._shift_x], y[self._shift_y])
+            plan = x[n_x : n_x + n_u].reshape(horizon, n).copy()
+        return QpAnswer(plan=plan, sigma=np.zeros(n_s) if plan is None else np.maximum(x[n_x + n_u :], 0),
+                        status=solved.status, capped=plan is not None and solved.iteration_limited,
+                        time_limited=False, iterations=solved.iterations,
+                        residual=solved.residual)  # fmt: skip
+
+
+class TinyMpcMpc(rotoropt.LinearMpc):
+    """:class:`rotoropt.LinearMpc` whose QP is TinyMPC's (box only, see the module notes)."""
+
+    def __init__(self, *args, rho: float = 1.0, check_termination: int = 5, **kwargs) -> None:
+        import tinympc
+
+        kwargs.setdefault("solver", "osqp")
+        super().__init__(*args, **kwargs)
+        horizon, n = self.config.horizon, self.n_rotors
+        cfg = self.config
+        self._tiny = tinympc.TinyMPC()
+        # N knot points: states x_0..x_N, commands u_0..u_{N-1}, as this MPC's horizon.
+        self._tiny.setup(self.hover.a, self.hover.b, self._q_stage, self._r_stage, horizon + 1,
+                         rho=rho, u_min=self._s_low, u_max=self._s_high,
+                         max_iter=cfg.max_iter, abs_pri_tol=cfg.tolerance,
+                         abs_dua_tol=cfg.tolerance, check_termination=check_termination)  # fmt: skip
+        self._x_ref = np.zeros((self.n_states, horizon + 1), order="F")
+        self._u_ref = np.zeros((n, horizon), order="F")
+
+    def _solve_qp(self, z: np.ndarray) -> QpAnswer:
+        horizon, n, nx = self.config.horizon, self.n_rotors, self.n_states
+        x0 = z[:nx]
+        self._x_ref[:, 0] = x0
+        self._x_ref[:, 1:] = z[nx + 6 : nx + 6 + nx * horizon].reshape(horizon, nx).T
+        self._u_ref[:] = z[nx + 6 + nx * horizon :].reshape(horizon, n).T
+        self._tiny.set_x0(x0)
+        self._tiny.set_x_ref(self._x_ref)
+        self._tiny.set_u_ref(self._u_ref)
+        solution = self._tiny.solve()
+        plan = np.asarray(solution["controls_all"], dtype=float).reshape(horizon, n)
+        raw = self._tiny._solver.solution
+        return QpAnswer(plan=plan.copy(), sigma=np.zeros(horizon),
+                        status="solved" if raw.solved else "unsolved", capped=not raw.solved,
+                        time_limited=False, iterations=int(raw.iter), residual=0.0)  # fmt: skip

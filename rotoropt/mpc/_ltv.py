@@ -1,0 +1,170 @@
+r"""The linear MPC linearised along its previous plan (``linearisation="plan"``).
+
+The hover linearisation is poor where the vehicle flies far from hover: on the fast
+circle (31 deg of tilt) the thrust's direction and the drag differ from the hover model
+by several m/s^2, which the disturbance estimate follows only with its lag. Here, as in
+the RTI of the nonlinear MPC, every step linearises the model along the previous plan
+shifted by one step, ``U_bar = (s_1, ..., s_{N-1}, s_{N-1})``:
+
+- ``X_bar`` is the forward simulation of ``U_bar`` from the measured state with the
+  model's own discrete step (:func:`heading_step`: the NMPC's prediction step, RK4 of
+  :attr:`Model.dynamics` with the exact rotor lag, written in the LMPC's heading
+  coordinates), with the current disturbance estimate;
+- ``A_k = dF/dx`` and ``B_k = dF/ds`` are CasADi's Jacobians of that step at
+  ``(x_bar_k, u_bar_k)``: one symbolic model, no second copy of the physics;
+- the prediction is ``X = X_bar + Gamma (U - U_bar)`` with ``Gamma`` the time-varying
+  condensing (:func:`condense_ltv`), and the QP is the hover one with ``Gamma`` and the
+  affine part in place of the hover model's.
+
+The QP's Hessian and rows then change every step; they are formed in numpy (one BLAS
+product for the Hessian) and solved as in the hover case: the unconstrained answer when
+it meets every row, else OSQP, set up for that step.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from rotoropt._frames import rotation_inertial_from_body
+from rotoropt._integrators import RK4, explicit_rk_step
+from rotoropt._nmpc_model import FLOOR, lag_step
+
+__all__ = ["LINEARISATIONS", "condense_ltv", "heading_step", "trajectory_function"]
+
+LINEARISATIONS = ("hover", "plan")
+"""Where :class:`~rotoropt.LinearMpc` linearises: once at hover, or every step along the
+previous plan."""
+
+
+def heading_step(model, hover, dt: float) -> ca.Function:
+    """``F(x, s, d) -> x_next``: one MPC step of the model in heading coordinates.
+
+    ``x`` (12,) or (12 + n,) as :class:`~rotoropt.LinearMpc`'s state (position and yaw
+    relative to the vehicle's own at the step's start, velocity inertial in the heading
+    frame, rotor states last with the actuator lag); ``s`` the commands (n,); ``d`` the
+    disturbance (6,). The model's dynamics do not depend on the heading (gravity is
+    vertical, no wind), so its step serves in the turned frame; only the velocity is
+    converted between the heading frame and the body axes the model integrates.
+    """
+    n = model.n_rotors
+    sym = ca.SX if model.symbol is ca.SX else ca.MX
+    if hover.lag is None:
+        x, s, d = sym.sym("x", 12), sym.sym("s", n), sym.sym("d", 6)
+        omega = hover.omega_hover * ca.sqrt(ca.fmax(1 + s, FLOOR))
+        xdot = model.dynamics(x, omega) + ca.DM(hover.inject) @ d
+        step = explicit_rk_step(ca.Function("ltv_f", [x, s, d], [xdot]), dt, RK4)
+    else:
+        step = lag_step(model, hover, dt, sym)
+    x, s, d = sym.sym("x", hover.n_states), sym.sym("s", n), sym.sym("d", 6)
+    body = rotation_inertial_from_body(x[6], x[7], x[8]).T @ x[3:6]
+    after = step(ca.vertcat(x[0:3], body, x[6:]), s, d)
+    heading = rotation_inertial_from_body(after[6], after[7], after[8]) @ after[3:6]
+    moved = ca.vertcat(after[0:3], heading, after[6:])
+    return ca.Function("ltv_heading_step", [x, s, d], [moved], ["x", "s", "d"], ["x_next"])
+
+
+def trajectory_function(step: ca.Function, horizon: int) -> ca.Function:
+    """``(x0, U (n, N), d) -> (X (nx, N), A (nx, nx N), B (nx, n N))``: the forward
+    simulation of ``U`` from ``x0`` with ``step`` and its Jacobians at every step
+    (``A_k = dF/dx``, ``B_k = dF/ds`` at ``(x_k, u_k)``, ``x_k`` the state before step k)."""
+    x, s, d = (ca.SX.sym(step.name_in(i), step.sparsity_in(i)) for i in range(3))
+    moved = step(x, s, d)
+    stage = ca.Function(
+        "ltv_stage", [x, s, d], [moved, ca.jacobian(moved, x), ca.jacobian(moved, s)]
+    )
+    chain = stage.mapaccum("ltv_chain", horizon, [0], [0])
+    x0, inputs, dist = (
+        ca.MX.sym("x0", x.numel()),
+        ca.MX.sym("U", s.numel(), horizon),
+        ca.MX.sym("d", d.numel()),
+    )
+    states, a, b = chain(x0, inputs, ca.repmat(dist, 1, horizon))
+    return ca.Function(
+        "ltv_trajectory", [x0, inputs, dist], [states, a, b], ["x0", "U", "d"], ["X", "A", "B"]
+    )
+
+
+def condense_ltv(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``Gamma`` (N, nx, nN) of ``dX = Gamma dU`` for ``dx_{k+1} = A_k dx_k + B_k du_k``,
+    ``dx_0 = 0``; ``a`` (N, nx, nx), ``b`` (N, nx, n). Block row k is the state x_{k+1}."""
+    horizon, nx, n = b.shape
+    gamma = np.zeros((horizon, nx, n * horizon))
+    for k in range(horizon):
+        if k:
+            gamma[k, :, : n * k] = a[k] @ gamma[k - 1, :, : n * k]
+        gamma[k, :, n * k : n * (k + 1)] = b[k]
+    return gamma
+
+
+class PlanProblem:
+    """The condensed QP's matrices along the shifted previous plan, every step.
+
+    Parameters
+    ----------
+    hover : HoverModel
+        With or without the actuator lag.
+    horizon : int
+    soft : (7, nx) array
+        Soft rows on a state, divided by their limits.
+    weights : dict
+        ``yaw_authority -> (stage Q, terminal Q)`` (nx, nx) arrays; ``r`` the input
+        weight (scalar) is ``input_weight``.
+    input_weight : float
+    voltage : (a_c, a_s) arrays (n,), optional
+        The voltage rows' slopes (with the lag).
+    compiled : bool, optional
+        Compile the trajectory Function to C (see :func:`rotoropt._codegen.compiled_or_vm`).
+    """
+
+    def __init__(self, hover, horizon: int, soft, weights, input_weight: float, voltage,
+                 compiled: bool | None) -> None:  # fmt: skip
+        from rotoropt._codegen import compiled_or_vm
+        from rotoropt._fast_call import BufferedFunction
+
+        self.horizon, self.n, self.nx = horizon, hover.n_inputs, hover.n_states
+        step = heading_step(hover.model, hover, hover.dt)
+        function, self.compiled = compiled_or_vm(trajectory_function(step, horizon), compiled)
+        self._trajectory = BufferedFunction(function)
+        self._soft = np.asarray(soft, dtype=float)
+        self._weights = {
+            yaw: np.stack([stage] * (horizon - 1) + [terminal])
+            for yaw, (stage, terminal) in weights.items()
+        }
+        self._r = input_weight
+        self._voltage = voltage
+
+    def build(self, x0, d, x_ref, s_ref, u_bar, yaw_authority: bool):
+        """``(hessian, gradient, rows, free, x_bar, gamma)`` for this step.
+
+        ``x0`` (nx,), ``d`` (6,), ``x_ref`` (N nx,) and ``s_ref`` (N n,) as the hover QP's
+        ``z``, ``u_bar`` (N, n) the linearisation's inputs. ``rows``/``free``: the soft
+        rows, then the voltage rows (if any), ``values = rows @ S + free``; ``x_bar``
+        (N nx,) the simulated states, ``gamma`` (N, nx, N n).
+        """
+        horizon, n, nx = self.horizon, self.n, self.nx
+        states, a, b = self._trajectory(x0, u_bar.ravel(), d)
+        x_bar = states.copy()
+        a = a.reshape(horizon, nx, nx).transpose(0, 2, 1)
+        b = b.reshape(horizon, n, nx).transpose(0, 2, 1)
+        gamma = condense_ltv(a, b)
+        flat = gamma.reshape(horizon * nx, horizon * n)
+        # Affine part: X = offset + Gamma U.
+        offset = x_bar - flat @ u_bar.ravel()
+        weighted = np.matmul(self._weights[yaw_authority], gamma).reshape(flat.shape)
+        hessian = flat.T @ weighted + self._r * np.eye(horizon * n)
+        gradient = weighted.T @ (offset - x_ref) - self._r * s_ref
+        soft_rows = np.matmul(self._soft, gamma).reshape(-1, horizon * n)
+        soft_free = (offset.reshape(horizon, nx) @ self._soft.T).ravel()
+        rows, free = [soft_rows], [soft_free]
+        if self._voltage is not None:
+            a_c, a_s = self._voltage
+            # v_k = a_c s_c,k + a_s s_k; s_0 measured, s_k (k >= 1) the rotor rows of x_k.
+            lagged = np.vstack(
+                [np.zeros((n, horizon * n)), gamma[:-1, 12:, :].reshape(-1, horizon * n)]
+            )
+            gain = np.tile(a_s, horizon)
+            rows.append(np.kron(np.eye(horizon), np.diag(a_c)) + gain[:, None] * lagged)
+            rotor = np.concatenate([x0[12:], offset.reshape(horizon, nx)[:-1, 12:].ravel()])
+            free.append(gain * rotor)
+        return hessian, gradient, np.vstack(rows), np.concatenate(free), x_bar, gamma

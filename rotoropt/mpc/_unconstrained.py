@@ -1,0 +1,69 @@
+r"""The linear MPC's QP solved without constraints first, with a check of every row.
+
+The condensed QP (:mod:`rotoropt._lmpc`) is ``min 1/2 S^T H S + g^T S + rho_2/2 |sigma|^2
++ rho_1 1^T sigma`` over the commands ``S`` and the slacks ``sigma >= 0``, subject to the
+soft rows ``|soft S + f_c| <= 1 + sigma`` (relative to their limits), the voltage rows
+``v_low <= volt S + f_v <= v_high`` and the box. Its unconstrained minimiser with
+``sigma = 0``, ``S* = -H^{-1} g``, is the QP's exact answer whenever it meets every row:
+the KKT conditions then hold with all row multipliers zero and the multiplier of
+``sigma >= 0`` equal to ``rho_1 >= 0``. With the hover linearisation ``g = G z`` is linear
+in the step's vector ``z = [x0, d, x_ref, s_ref]``, so the plan and every row value are
+one matrix product, ``[S*; soft S* + f_c; volt S* + f_v] = M z``, checked against fixed
+bounds. Only when a row would be violated does the MPC call the QP solver (OSQP).
+
+On smooth references (the Crazyflie circle: no row active) a step is then one compiled
+CasADi call for ``z`` and one BLAS product. Nothing is approximate: the shortcut is taken
+only when it is the QP's answer, to rounding.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+
+__all__ = ["RowCheck"]
+
+
+class RowCheck:
+    """The unconstrained answer of the condensed QP and the check of its rows.
+
+    Parameters
+    ----------
+    hessian : (nN, nN) array
+        Hessian in the commands ``S`` (positive definite).
+    gradient : (nN, m) array
+        ``g = gradient @ z``.
+    rows : (n_r, nN) array
+        The constrained rows on ``S``: soft rows (relative), then voltage rows.
+    free : (n_r, m) array
+        Their parts that do not depend on ``S``: ``row values = rows @ S + free @ z``.
+    """
+
+    def __init__(self, hessian, gradient, rows, free) -> None:
+        factor = scipy.linalg.cho_factor(hessian)
+        gain = -scipy.linalg.cho_solve(factor, gradient)
+        self.n_u = hessian.shape[0]
+        # One product gives the plan and every row (C order: a contiguous gemv).
+        self.matrix = np.ascontiguousarray(np.vstack([gain, rows @ gain + free]))
+        self.low = np.full(len(self.matrix), -np.inf)
+        self.high = np.full(len(self.matrix), np.inf)
+
+    def set_bounds(self, box_low, box_high, row_low, row_high) -> None:
+        """Bounds of the plan (nN,) and of the rows (n_r,) (``-inf``/``inf``: released)."""
+        self.low[:] = np.concatenate([box_low, row_low])
+        self.high[:] = np.concatenate([box_high, row_high])
+
+    def solve(self, z: np.ndarray) -> np.ndarray | None:
+        """The plan ``S`` (nN,) when it meets every bound, else ``None``."""
+        values = self.matrix @ z
+        if (values >= self.low).all() and (values <= self.high).all():
+            return values[: self.n_u]
+        return None
+
+
+def check_rows(plan, rows, free, low, high) -> bool:
+    """Whether ``plan`` (nN,) meets ``low <= rows @ plan + free <= high`` and its box
+    (the first nN entries of ``low``/``high``): the time-varying form of
+    :meth:`RowCheck.solve`, for matrices that change every step."""
+    values = np.concatenate([plan, rows @ plan + free])
+    return bool((values >= low).all() and (values <= high).all())
