@@ -54,8 +54,13 @@ class SparseOsqpMpc(rotoropt.LinearMpc):
         hessian = sp.block_diag([q_bar, r_bar, cfg.weights.slack * sp.identity(n_s)], "csc")
         # Dynamics x_{k+1} - A x_k - B u_k = E d (x_0 on the right-hand side of row 0).
         shift = sp.kron(sp.eye(horizon, k=-1), hover.a)
-        dynamics = sp.hstack([sp.identity(n_x) - shift, -sp.kron(sp.identity(horizon), hover.b),
-                              sp.csc_matrix((n_x, n_s))])  # fmt: skip
+        dynamics = sp.hstack(
+            [
+                sp.identity(n_x) - shift,
+                -sp.kron(sp.identity(horizon), hover.b),
+                sp.csc_matrix((n_x, n_s)),
+            ]
+        )
         c = cfg.soft_matrix(nx) / self._soft_limits[:, None]
         soft = sp.kron(sp.identity(horizon), c)
         spread = sp.kron(sp.identity(horizon), np.ones((len(c), 1)))
@@ -74,17 +79,22 @@ class SparseOsqpMpc(rotoropt.LinearMpc):
             pick = sp.kron(
                 sp.eye(horizon, k=-1), sp.hstack([sp.csc_matrix((n, 12)), sp.diags(a_s)])
             )
-            blocks.append(sp.hstack([pick, sp.kron(sp.identity(horizon), sp.diags(a_c)),
-                                     sp.csc_matrix((n_u, n_s))]))  # fmt: skip
+            blocks.append(
+                sp.hstack(
+                    [pick, sp.kron(sp.identity(horizon), sp.diags(a_c)), sp.csc_matrix((n_u, n_s))]
+                )
+            )
             volt_low, volt_high = np.tile(low, horizon), np.tile(high, horizon)
-        blocks.append(sp.hstack([sp.csc_matrix((n_u, n_x)), sp.identity(n_u),
-                                 sp.csc_matrix((n_u, n_s))]))  # fmt: skip
+        blocks.append(
+            sp.hstack([sp.csc_matrix((n_u, n_x)), sp.identity(n_u), sp.csc_matrix((n_u, n_s))])
+        )
         matrix = sp.vstack(blocks, format="csc")
         inf, one = np.full(n_c, _INFINITY), np.ones(n_c)
         box_low, box_high = np.tile(self._s_low, horizon), np.tile(self._s_high, horizon)
         self._low = np.concatenate([np.zeros(n_x), -inf, -one, np.zeros(n_s), volt_low, box_low])
-        self._high = np.concatenate([np.zeros(n_x), one, inf, np.full(n_s, _INFINITY), volt_high,
-                                     box_high])  # fmt: skip
+        self._high = np.concatenate(
+            [np.zeros(n_x), one, inf, np.full(n_s, _INFINITY), volt_high, box_high]
+        )
         self._volt_bounds_sparse = (volt_low, volt_high)
         self._q = np.concatenate([np.zeros(n_x + n_u), np.full(n_s, cfg.weights.slack_linear)])
         self._q_bar, self._r_in = q_bar.tocsr(), cfg.weights.input
@@ -92,15 +102,21 @@ class SparseOsqpMpc(rotoropt.LinearMpc):
         settings.update(adaptive_rho=True, adaptive_rho_interval=50)
         self._sparse = osqp.OSQP()
         with solver_output_to_log():
-            self._sparse.setup(sp.triu(hessian, format="csc"), self._q, matrix, self._low,
-                               self._high, **settings)  # fmt: skip
+            self._sparse.setup(
+                sp.triu(hessian, format="csc"), self._q, matrix, self._low, self._high, **settings
+            )
         self._core = self._sparse._solver
         n_v = len(volt_low)
         self._rows = (n_x, n_c, n_s, n_v)
-        self._shift_x = np.concatenate([_shift(0, nx, horizon), _shift(n_x, n, horizon),
-                                        _shift(n_x + n_u, 1, horizon)])  # fmt: skip
-        pieces = [_shift(0, nx, horizon), _shift(n_x, len(c), horizon),
-                  _shift(n_x + n_c, len(c), horizon), _shift(n_x + 2 * n_c, 1, horizon)]  # fmt: skip
+        self._shift_x = np.concatenate(
+            [_shift(0, nx, horizon), _shift(n_x, n, horizon), _shift(n_x + n_u, 1, horizon)]
+        )
+        pieces = [
+            _shift(0, nx, horizon),
+            _shift(n_x, len(c), horizon),
+            _shift(n_x + n_c, len(c), horizon),
+            _shift(n_x + 2 * n_c, 1, horizon),
+        ]
         if n_v:
             pieces.append(_shift(n_x + 2 * n_c + n_s, n, horizon))
         pieces.append(_shift(n_x + 2 * n_c + n_s + n_v, n, horizon))
@@ -140,10 +156,15 @@ class SparseOsqpMpc(rotoropt.LinearMpc):
         if solved.usable and np.isfinite(x).all():
             self._warm_sparse = (x[self._shift_x], y[self._shift_y])
             plan = x[n_x : n_x + n_u].reshape(horizon, n).copy()
-        return QpAnswer(plan=plan, sigma=np.zeros(n_s) if plan is None else np.maximum(x[n_x + n_u :], 0),
-                        status=solved.status, capped=plan is not None and solved.iteration_limited,
-                        time_limited=False, iterations=solved.iterations,
-                        residual=solved.residual)  # fmt: skip
+        return QpAnswer(
+            plan=plan,
+            sigma=np.zeros(n_s) if plan is None else np.maximum(x[n_x + n_u :], 0),
+            status=solved.status,
+            capped=plan is not None and solved.iteration_limited,
+            time_limited=False,
+            iterations=solved.iterations,
+            residual=solved.residual,
+        )
 
 
 class TinyMpcMpc(rotoropt.LinearMpc):
@@ -158,10 +179,20 @@ class TinyMpcMpc(rotoropt.LinearMpc):
         cfg = self.config
         self._tiny = tinympc.TinyMPC()
         # N knot points: states x_0..x_N, commands u_0..u_{N-1}, as this MPC's horizon.
-        self._tiny.setup(self.hover.a, self.hover.b, self._q_stage, self._r_stage, horizon + 1,
-                         rho=rho, u_min=self._s_low, u_max=self._s_high,
-                         max_iter=cfg.max_iter, abs_pri_tol=cfg.tolerance,
-                         abs_dua_tol=cfg.tolerance, check_termination=check_termination)  # fmt: skip
+        self._tiny.setup(
+            self.hover.a,
+            self.hover.b,
+            self._q_stage,
+            self._r_stage,
+            horizon + 1,
+            rho=rho,
+            u_min=self._s_low,
+            u_max=self._s_high,
+            max_iter=cfg.max_iter,
+            abs_pri_tol=cfg.tolerance,
+            abs_dua_tol=cfg.tolerance,
+            check_termination=check_termination,
+        )
         self._x_ref = np.zeros((self.n_states, horizon + 1), order="F")
         self._u_ref = np.zeros((n, horizon), order="F")
 
@@ -177,6 +208,12 @@ class TinyMpcMpc(rotoropt.LinearMpc):
         solution = self._tiny.solve()
         plan = np.asarray(solution["controls_all"], dtype=float).reshape(horizon, n)
         raw = self._tiny._solver.solution
-        return QpAnswer(plan=plan.copy(), sigma=np.zeros(horizon),
-                        status="solved" if raw.solved else "unsolved", capped=not raw.solved,
-                        time_limited=False, iterations=int(raw.iter), residual=0.0)  # fmt: skip
+        return QpAnswer(
+            plan=plan.copy(),
+            sigma=np.zeros(horizon),
+            status="solved" if raw.solved else "unsolved",
+            capped=not raw.solved,
+            time_limited=False,
+            iterations=int(raw.iter),
+            residual=0.0,
+        )

@@ -30,7 +30,7 @@ from rotoropt._frames import rotation_inertial_from_body
 from rotoropt._integrators import RK4, explicit_rk_step
 from rotoropt._nmpc_model import FLOOR, lag_step
 
-__all__ = ["LINEARISATIONS", "condense_ltv", "heading_step", "trajectory_function"]
+__all__ = ["LINEARISATIONS", "PlanProblem", "condense_ltv", "heading_step", "stage_function"]
 
 LINEARISATIONS = ("hover", "plan")
 """Where :class:`~rotoropt.LinearMpc` linearises: once at hover, or every step along the
@@ -64,25 +64,14 @@ def heading_step(model, hover, dt: float) -> ca.Function:
     return ca.Function("ltv_heading_step", [x, s, d], [moved], ["x", "s", "d"], ["x_next"])
 
 
-def trajectory_function(step: ca.Function, horizon: int) -> ca.Function:
-    """``(x0, U (n, N), d) -> (X (nx, N), A (nx, nx N), B (nx, n N))``: the forward
-    simulation of ``U`` from ``x0`` with ``step`` and its Jacobians at every step
-    (``A_k = dF/dx``, ``B_k = dF/ds`` at ``(x_k, u_k)``, ``x_k`` the state before step k)."""
+def stage_function(step: ca.Function) -> ca.Function:
+    """``(x, s, d) -> (x_next, A, B)``: ``step`` and its Jacobians ``A = dF/dx`` (nx, nx),
+    ``B = dF/ds`` (nx, n), dense."""
     x, s, d = (ca.SX.sym(step.name_in(i), step.sparsity_in(i)) for i in range(3))
     moved = step(x, s, d)
-    stage = ca.Function(
-        "ltv_stage", [x, s, d], [moved, ca.jacobian(moved, x), ca.jacobian(moved, s)]
-    )
-    chain = stage.mapaccum("ltv_chain", horizon, [0], [0])
-    x0, inputs, dist = (
-        ca.MX.sym("x0", x.numel()),
-        ca.MX.sym("U", s.numel(), horizon),
-        ca.MX.sym("d", d.numel()),
-    )
-    states, a, b = chain(x0, inputs, ca.repmat(dist, 1, horizon))
-    return ca.Function(
-        "ltv_trajectory", [x0, inputs, dist], [states, a, b], ["x0", "U", "d"], ["X", "A", "B"]
-    )
+    jacobians = [ca.densify(ca.jacobian(moved, x)), ca.densify(ca.jacobian(moved, s))]
+    return ca.Function("ltv_stage", [x, s, d], [moved, *jacobians], ["x", "s", "d"],
+                       ["x_next", "A", "B"])  # fmt: skip
 
 
 def condense_ltv(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -124,8 +113,11 @@ class PlanProblem:
 
         self.horizon, self.n, self.nx = horizon, hover.n_inputs, hover.n_states
         step = heading_step(hover.model, hover, hover.dt)
-        function, self.compiled = compiled_or_vm(trajectory_function(step, horizon), compiled)
-        self._trajectory = BufferedFunction(function)
+        # The stage (about 2e5 SX instructions with the full rotor model) compiled on its
+        # own and called N times: 0.12 ms a call; CasADi's mapaccum of the same compiled
+        # stage took 6.4 ms for the 20 (same run), compiled as a whole 10.7 ms.
+        function, self.compiled = compiled_or_vm(stage_function(step), compiled)
+        self._stage = BufferedFunction(function)
         self._soft = np.asarray(soft, dtype=float)
         self._weights = {
             yaw: np.stack([stage] * (horizon - 1) + [terminal])
@@ -143,10 +135,21 @@ class PlanProblem:
         (N nx,) the simulated states, ``gamma`` (N, nx, N n).
         """
         horizon, n, nx = self.horizon, self.n, self.nx
-        states, a, b = self._trajectory(x0, u_bar.ravel(), d)
-        x_bar = states.copy()
-        a = a.reshape(horizon, nx, nx).transpose(0, 2, 1)
-        b = b.reshape(horizon, n, nx).transpose(0, 2, 1)
+        stage = self._stage
+        x_bar, a, b = (
+            np.empty((horizon, nx)),
+            np.empty((horizon, nx, nx)),
+            np.empty((horizon, nx, n)),
+        )
+        stage.args[0][:], stage.args[2][:] = x0, d
+        for k in range(horizon):
+            stage.args[1][:] = u_bar[k]
+            stage._evaluate()
+            moved, jac_x, jac_s = stage.results
+            # Column-major results: the transposes of C-ordered (cols, rows) views.
+            x_bar[k], a[k], b[k] = moved, jac_x.reshape(nx, nx).T, jac_s.reshape(n, nx).T
+            stage.args[0][:] = moved
+        x_bar = x_bar.ravel()
         gamma = condense_ltv(a, b)
         flat = gamma.reshape(horizon * nx, horizon * n)
         # Affine part: X = offset + Gamma U.
