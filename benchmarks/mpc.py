@@ -1,4 +1,4 @@
-"""MPC solve times in closed loop (issue 6): ``run(quick) -> dict`` and ``__main__``.
+"""MPC solve times in closed loop (issue #11, point 6): ``run(quick, peers) -> dict``.
 
 Each controller flies the Crazyflie circle (radius 1 m, 0.2 Hz) through
 :func:`rotoropt.fly` (motor dynamics and speed loop in the plant) at 50 Hz with
@@ -7,12 +7,22 @@ controller call (reference preview, disturbance estimate, QP vectors, solve,
 bookkeeping), so Python overhead is included; the figures are the median and
 interquartile range over the flight's steps, and their 99th percentile.
 
-    python benchmarks/mpc.py [--quick]
+The linear MPC's baselines fly the same flight in the same run
+(:mod:`benchmarks.mpc_baselines`): OSQP on the sparse (non-condensed) formulation of
+the same QP, and TinyMPC's Python package (optional, the bench extra) on the problem
+without soft and voltage rows. The goals of issue #11 are checked as ratios of medians
+measured here, so that the machine's speed cancels. A second table flies the fast
+circle (31 deg of tilt) with the hover and the plan linearisation.
+
+    python benchmarks/mpc.py [--quick] [--no-peers]
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import importlib.util
+import os
 import sys
 import time
 from pathlib import Path
@@ -23,93 +33,85 @@ if __package__ in (None, ""):  # run as a script: make ``benchmarks`` importable
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import rotoropt  # noqa: E402
-from benchmarks.report import Figure, summary  # noqa: E402
+from benchmarks.mpc_baselines import SparseOsqpMpc, TinyMpcMpc  # noqa: E402
+from benchmarks.report import Figure, cpu_model, load_average, summary  # noqa: E402
 
-_TARGETS = {"lmpc": (0.3e-3, 1e-3), "nmpc-rti": (0.4e-3, None), "nmpc-rti-previous": (None, None)}
 SECTION = "MPC"
+LMPC = "linear MPC, 12 + 4 states (default)"
+SPARSE = "sparse-OSQP baseline, 12 + 4 states (same QP, not condensed)"
+TINY = "TinyMPC baseline, 12 + 4 states (input box only)"
+# Issue #11's goals, as ratios of medians measured in the same run.
+GOAL_SPARSE, GOAL_TINY, GOAL_P99 = 0.1, 1.5, 3.0
 
 
-class _Timed:
-    """A :class:`rotoropt.sim.Controller` that times every call of the controller it wraps."""
-
-    def __init__(self, controller) -> None:
-        self._controller = controller
-        self.rate = controller.rate
-        self.times: list[float] = []
-
-    def __getattr__(self, name):  # set_reference, reset, internals: the wrapped one's
-        return getattr(self._controller, name)
-
-    def __call__(self, t, measured, reference):
-        start = time.perf_counter()
-        command = self._controller(t, measured, reference)
-        self.times.append(time.perf_counter() - start)
-        return command
+@contextlib.contextmanager
+def _c_stdout_to_null():
+    """TinyMPC prints a line per solve from C++ to the process's stdout (fd 1)."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    with open(os.devnull, "w") as null:
+        os.dup2(null.fileno(), 1)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 1)
+            os.close(saved)
 
 
-def _controllers(model, compiled: bool | None):
-    # The issue states its targets for 12 states and 4 inputs; the default MPCs also predict
-    # the rotor-speed lag (12 + n states), which the plant's speed loop needs on steps. The
-    # lag-off MPCs assume ideal actuators, so they fly an ideal-actuator plant (motors off):
-    # with motor dynamics and rotor inertia the spin-up reaction they do not model takes
-    # the Crazyflie's yaw away (diverged at 6.3 s).
+def _tinympc_missing(peers) -> str | None:
+    """Why the TinyMPC row is not run, or ``None``."""
+    installed = importlib.util.find_spec("tinympc") is not None
+    if peers is not None and "tinympc" not in peers:
+        return "--no-peers" if installed else "tinympc not installed (pip install -e '.[bench]')"
+    return None if installed else "tinympc not installed (pip install -e '.[bench]')"
+
+
+def _controllers(model, reference, compiled: bool | None):
+    """``(label, make, motors)``. The lag-off MPCs assume ideal actuators, so they fly an
+    ideal-actuator plant (motors off): with motor dynamics and rotor inertia the spin-up
+    reaction they do not model takes the Crazyflie's yaw away (diverged at 6.3 s)."""
     lag_off = rotoropt.MpcConfig(actuator_lag=False)
+    kw = {"reference": reference, "compiled": compiled}
+    lmpc = rotoropt.LinearMpc
     yield (
-        "lmpc",
         "linear MPC, 12 states (lag off, ideal actuators)",
-        lambda: rotoropt.LinearMpc(model, config=lag_off, compiled=compiled),
+        lambda: lmpc(model, config=lag_off, **kw),
         False,
     )
+    yield LMPC, lambda: lmpc(model, **kw), True
     yield (
-        "lmpc",
-        "linear MPC, 12 + 4 states (default)",
-        lambda: rotoropt.LinearMpc(model, compiled=compiled),
+        "linear MPC, 12 + 4 states, OSQP every step (solver='osqp')",
+        lambda: lmpc(model, solver="osqp", **kw),
         True,
     )
     yield (
-        "nmpc-rti",
+        "linear MPC, 12 + 4 states, LTV (linearisation='plan')",
+        lambda: lmpc(model, linearisation="plan", **kw),
+        True,
+    )
+    yield SPARSE, lambda: SparseOsqpMpc(model, **kw), True
+    yield TINY, lambda: TinyMpcMpc(model, **kw), True
+    nmpc = rotoropt.NonlinearMpc
+    yield (
         "nonlinear MPC RTI, 12 states (lag off, ideal actuators)",
-        lambda: rotoropt.NonlinearMpc(model, config=lag_off, compiled=compiled),
+        lambda: nmpc(model, config=lag_off, compiled=compiled),
         False,
     )
+    yield "nonlinear MPC RTI, 12 + 4 states (default)", lambda: nmpc(model, compiled=compiled), True
+    # The RTI's baseline in the same run: the RTI before the Riccati answer and the
+    # closed-form inflow (the plant's 8 Newton steps in the prediction model, OSQP always).
     yield (
-        "nmpc-rti",
-        "nonlinear MPC RTI, 12 + 4 states (default)",
-        lambda: rotoropt.NonlinearMpc(model, compiled=compiled),
-        True,
-    )
-    # The baseline in the same run: the RTI before the Riccati answer and the closed-form
-    # inflow (the plant's 8 Newton steps in the prediction model, OSQP on every step).
-    yield (
-        "nmpc-rti-previous",
         "nonlinear MPC RTI, 12 + 4 states, previous path (8 inflow steps, OSQP every step)",
-        lambda: rotoropt.NonlinearMpc(model, compiled=compiled, inflow_steps=8, riccati=False),
+        lambda: nmpc(model, compiled=compiled, inflow_steps=8, riccati=False),
         True,
     )
 
 
-def _target(key: str, median: float | None, p99: float | None) -> str:
-    if median is None:
-        return "baseline"
-    text = f"median < {median * 1e3:g} ms" + (f", p99 < {p99 * 1e3:g} ms" if p99 else "")
-    return text + (", p99 < 3 x median" if key == "nmpc-rti" else "")
-
-
-def run(quick: bool = False) -> dict:
-    """Closed-loop solve times: ``rows``, ``figures`` and ``markdown`` lines.
-
-    A quick run flies 0.4 s on the SX virtual machine (no C compile), to check the code.
-    """
-    model = rotoropt.Model(rotoropt.load_vehicle("crazyflie"))
-    reference = rotoropt.references.circle(1.0, 5.0, center=(0.0, 0.0, -1.0))
-    duration = 0.4 if quick else 20.0
-    compiled = False if quick else None
-    case = f"crazyflie circle, {duration:g} s, 50 Hz, N = 20"
-    rows, figures = [], []
-    for key, label, make, motors in _controllers(model, compiled):
-        start = time.perf_counter()
-        controller = _Timed(make())
-        built = time.perf_counter() - start
+def _fly(model, reference, make, motors, duration, compiled, quiet=False):
+    start = time.perf_counter()
+    controller = make()
+    built = time.perf_counter() - start
+    with _c_stdout_to_null() if quiet else contextlib.nullcontext():
         result = rotoropt.fly(
             model,
             reference,
@@ -118,64 +120,100 @@ def run(quick: bool = False) -> dict:
             compiled=compiled,
             motors=motors,
         )
+    return controller, result, built
+
+
+def _rmse_after(result, after: float) -> float:
+    keep = result.time >= after
+    error = result.state[keep, 0:3] - result.reference[keep, 0:3]
+    return float(np.sqrt(np.mean(np.sum(error**2, axis=1))))
+
+
+def run(quick: bool = False, peers=None) -> dict:
+    """Closed-loop solve times: ``rows``, ``figures`` and ``markdown`` lines.
+
+    ``peers``: the harness's imported optional packages (``None``: whatever imports).
+    A quick run flies 0.4 s on the SX virtual machine (no C compile), to check the code.
+    """
+    model = rotoropt.Model(rotoropt.load_vehicle("crazyflie"))
+    reference = rotoropt.references.circle(1.0, 5.0, center=(0.0, 0.0, -1.0))
+    duration = 0.4 if quick else 20.0
+    compiled = False if quick else None
+    case = f"crazyflie circle, {duration:g} s, 50 Hz, N = 20"
+    load_before = load_average()[0]
+    rows, figures, skipped = [], [], []
+    for label, make, motors in _controllers(model, reference, compiled):
+        if label == TINY and (why := _tinympc_missing(peers)):
+            skipped.append(f"{TINY}: not run ({why}).")
+            continue
+        controller, result, built = _fly(
+            model, reference, make, motors, duration, compiled, quiet=label == TINY
+        )
         stats = controller.statistics()
-        step = summary(np.asarray(controller.times) * 1e3)
-        target_median, target_p99 = _TARGETS[key]
+        times = np.asarray(controller._times) * 1e3
+        step = summary(times)
         rows.append(
             {
                 "controller": label,
-                "steps": len(controller.times),
+                "steps": len(times),
                 **{f"{k}_ms": step[k] for k in ("median", "q1", "q3")},
-                "p99_ms": float(np.percentile(controller.times, 99)) * 1e3,
+                "p99_ms": float(np.percentile(times, 99)),
                 "iterations": stats.iterations_median,
                 "failures": stats.failures,
                 "capped": stats.iteration_limited,
                 "rmse_mm": result.metrics().rmse * 1e3,
                 "build_s": built,
-                "target": _target(key, target_median, target_p99),
             }
         )
         figures += [
             Figure(SECTION, case, f"{label}, time per control step", "ms", **step),
             Figure(SECTION, case, f"{label}, build", "s", built, built, built, 1),
         ]
+    by = {r["controller"]: r for r in rows}
     lines = [
-        f"Crazyflie circle (r = 1 m, 0.2 Hz) through `rotoropt.fly` with motor dynamics "
+        f"CPU: {cpu_model()}; 1-min load {load_before:.2f} before, {load_average()[0]:.2f} "
+        "after. Crazyflie circle (r = 1 m, 0.2 Hz) through `rotoropt.fly` with motor dynamics "
         "(the lag-off rows: ideal actuators, as their model assumes), "
         f"{duration:g} s, 50 Hz, N = 20, 4 inputs; each control step timed around the whole "
         "controller call, Python included: median, interquartile range and 99th percentile "
-        "over the flight's steps.",
+        "over the flight's steps. The baselines are `LinearMpc` with only the QP route "
+        "replaced (benchmarks/mpc_baselines.py): the same references, estimate and "
+        "bookkeeping.",
         "",
-        "| controller | steps | median (ms) | IQR (ms) | p99 (ms) | QP iterations (median) "
-        "| failures | capped | RMSE (mm) | build (s) | target |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|",
+        "| controller | steps | median (ms) | IQR (ms) | p99 (ms) | p99 / median "
+        "| QP iterations (median) | failures | capped | RMSE (mm) | build (s) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         lines.append(
             f"| {r['controller']} | {r['steps']} | {r['median_ms']:.3f} | "
             f"{r['q1_ms']:.3f} - {r['q3_ms']:.3f} | {r['p99_ms']:.3f} | "
-            f"{r['iterations']:g} | {r['failures']} | {r['capped']} | {r['rmse_mm']:.2f} | "
-            f"{r['build_s']:.1f} | {r['target']} |"
+            f"{r['p99_ms'] / r['median_ms']:.1f} | {r['iterations']:g} | {r['failures']} | "
+            f"{r['capped']} | {r['rmse_mm']:.2f} | {r['build_s']:.1f} |"
         )
-    by_key = {r["controller"]: r for r in rows}
-    new = by_key.get("nonlinear MPC RTI, 12 + 4 states (default)")
-    old = [r for r in rows if "previous path" in r["controller"]]
-    if new and old:
+    lines += ["", *skipped] if skipped else []
+    rti = by.get("nonlinear MPC RTI, 12 + 4 states (default)")
+    previous = [r for r in rows if "previous path" in r["controller"]]
+    if rti and previous:
         lines += [
             "",
             f"NMPC RTI (default) against the previous path in this run: median "
-            f"{new['median_ms'] / old[0]['median_ms']:.3f} x, p99 "
-            f"{new['p99_ms'] / old[0]['p99_ms']:.3f} x; p99 / median "
-            f"{new['p99_ms'] / new['median_ms']:.2f}. "
-            "QP iterations 0: the step took the exact Riccati answer (no inequality row "
-            "active), OSQP otherwise.",
+            f"{rti['median_ms'] / previous[0]['median_ms']:.3f} x, p99 "
+            f"{rti['p99_ms'] / previous[0]['p99_ms']:.3f} x; p99 / median "
+            f"{rti['p99_ms'] / rti['median_ms']:.2f}. The RTI's QP iterations 0: "
+            "the step took the exact Riccati answer (no inequality row active), OSQP otherwise.",
         ]
+    lines += ["", *_goal_lines(by), "", *_fast_circle(model, quick, compiled, figures)]
     lines += [
         "",
-        "`capped`: steps stopped by the QP's iteration budget (their iterate is applied; "
-        "the MPCs have no wall-clock cap unless `MpcConfig.real_time` asks for one). "
-        "`build`: one construction, including compiling the NMPC's stage Jacobians to C "
-        "(cached on disk afterwards)."
+        "`QP iterations` 0: the unconstrained answer met every row, so it is the QP's exact "
+        "answer and OSQP was not called (see docs/mpc.md). `capped`: steps stopped by the "
+        "QP's iteration budget (the MPCs have no wall-clock cap unless `MpcConfig.real_time` "
+        "asks for one). `build`: one construction, including compiling Functions to C "
+        "(cached on disk afterwards). TinyMPC: default rho 1, termination checked every 5 "
+        "iterations (its default, every iteration, stops at the first with a zero plan), "
+        "tolerance 1e-3 as the others; its terminal weight is its own Riccati solution and "
+        "its prediction has no disturbance term."
         + (
             " **Quick run: 0.4 s flights on the SX virtual machine, for checking only.**"
             if quick
@@ -185,11 +223,74 @@ def run(quick: bool = False) -> dict:
     return {"rows": rows, "figures": figures, "markdown": lines}
 
 
+def _goal_lines(by: dict) -> list[str]:
+    """Issue #11's goals for the default linear MPC, as ratios of this run's medians."""
+    lmpc = by.get(LMPC)
+    if lmpc is None:
+        return []
+    out = ["| goal (issue #11) | measured | met |", "|---|---:|---|"]
+
+    def add(text, value, goal):
+        out.append(f"| {text} | {value:.3f} | {'yes' if value <= goal else 'no'} |")
+
+    if SPARSE in by:
+        add(
+            f"LMPC median / sparse-OSQP median <= {GOAL_SPARSE:g}",
+            lmpc["median_ms"] / by[SPARSE]["median_ms"],
+            GOAL_SPARSE,
+        )
+    if TINY in by:
+        add(
+            f"LMPC median / TinyMPC median <= {GOAL_TINY:g}",
+            lmpc["median_ms"] / by[TINY]["median_ms"],
+            GOAL_TINY,
+        )
+    add(f"LMPC p99 / median <= {GOAL_P99:g}", lmpc["p99_ms"] / lmpc["median_ms"], GOAL_P99)
+    osqp = by.get("linear MPC, 12 + 4 states, OSQP every step (solver='osqp')")
+    if osqp is not None:
+        add(
+            "LMPC RMSE / RMSE with OSQP every step <= 1 (no tracking loss)",
+            lmpc["rmse_mm"] / osqp["rmse_mm"],
+            1.0,
+        )
+    return out
+
+
+def _fast_circle(model, quick: bool, compiled, figures: list) -> list[str]:
+    """The fast circle (r = 1 m in 2.6 s, 31 deg of tilt) with both linearisations."""
+    period = 2.6
+    reference = rotoropt.references.circle(1.0, period, center=(0.0, 0.0, -1.0))
+    duration = 0.4 if quick else 4 * period
+    out = [
+        f"Fast circle (r = 1 m in {period:g} s, 31 deg of tilt, the comparison study's case), "
+        f"{duration:g} s: RMSE after the first lap (the whole flight in a quick run).",
+        "",
+        "| linear MPC, 12 + 4 states | RMSE (mm) | median step (ms) | p99 (ms) | failures |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    case = f"crazyflie fast circle, {duration:g} s, 50 Hz, N = 20"
+    for mode in ("hover", "plan"):
+        make = lambda mode=mode: rotoropt.LinearMpc(  # noqa: E731
+            model, reference=reference, compiled=compiled, linearisation=mode
+        )
+        controller, result, _ = _fly(model, reference, make, True, duration, compiled)
+        times = np.asarray(controller._times) * 1e3
+        rmse = _rmse_after(result, 0.0 if quick else period) * 1e3
+        step = summary(times)
+        figures.append(Figure(SECTION, case, f"LTV {mode}, time per control step", "ms", **step))
+        out.append(
+            f"| linearisation={mode!r} | {rmse:.2f} | {step['median']:.3f} | "
+            f"{np.percentile(times, 99):.3f} | {controller.statistics().failures} |"
+        )
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="0.4 s flights, SX VM")
+    parser.add_argument("--no-peers", action="store_true", help="leave out TinyMPC")
     args = parser.parse_args(argv)
-    print("\n".join(run(args.quick)["markdown"]))
+    print("\n".join(run(args.quick, frozenset() if args.no_peers else None)["markdown"]))
     return 0
 
 

@@ -50,6 +50,7 @@ PACKAGES = (
     "multirotor",
     "rotorpy",
     "torch",
+    "tinympc",
 )
 """Packages whose versions the file records (peers: "not installed" when absent)."""
 

@@ -2,7 +2,7 @@
 
     python benchmarks/run.py                       # full run (5-30 min; a quiet machine)
     python benchmarks/run.py --quick               # tiny sizes: checks that every section runs
-    python benchmarks/run.py --no-peers            # without multirotor, rotorpy, torch
+    python benchmarks/run.py --no-peers            # without multirotor, rotorpy, torch, tinympc
     python benchmarks/run.py --out FILE            # write elsewhere
     python benchmarks/run.py --compare OLD.md      # also print new / old for every row
 
@@ -44,8 +44,9 @@ from benchmarks.report import (  # noqa: E402
     speed_table,
 )
 
-PEERS = ("multirotor", "rotorpy", "torch")
-"""Optional packages: the peers of the bench extra, and torch for rotorpy's batch."""
+PEERS = ("multirotor", "rotorpy", "torch", "tinympc")
+"""Optional packages: the peers of the bench extra, torch for rotorpy's batch, and
+TinyMPC for the MPC section's baseline row."""
 BENCH_EXTRA = "pip install -e '.[bench]'"
 _INSTALL = {"torch": "torch is optional, not in the bench extra: pip install torch"}
 
@@ -126,11 +127,13 @@ def _speed_section(name: str, function: str, wanted: tuple[str, ...], module: st
     return run
 
 
-def _module_section(module: str):
-    """A section whose module has ``run(quick) -> {"markdown", "figures", ...}``."""
+def _module_section(module: str, *, with_peers: bool = False):
+    """A section whose module has ``run(quick) -> {"markdown", "figures", ...}`` (or
+    ``run(quick, peers)`` with ``with_peers``: its optional peer rows)."""
 
     def run(quick: bool, peers: frozenset) -> Measured:
-        result = importlib.import_module(f"benchmarks.{module}").run(quick)
+        function = importlib.import_module(f"benchmarks.{module}").run
+        result = function(quick, peers) if with_peers else function(quick)
         text = result["markdown"]
         lines = text.splitlines() if isinstance(text, str) else list(text)
         return Measured(lines, list(result["figures"]))
@@ -158,7 +161,7 @@ SECTIONS = (
         "Trim and linearisation",
         _speed_section("trim and linearisation", "trim_linearise", (), module="trim"),
     ),
-    Section("MPC solve time", _module_section("mpc")),
+    Section("MPC solve time", _module_section("mpc", with_peers=True)),
     Section("PID tuning", _module_section("tuning")),
     Section("Start-up time", _module_section("startup")),
 )
@@ -281,7 +284,9 @@ def main(argv: list[str] | None = None, *, sections: Sequence[Section] = SECTION
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="tiny sizes: check every section")
-    parser.add_argument("--no-peers", action="store_true", help="skip multirotor/rotorpy/torch")
+    parser.add_argument(
+        "--no-peers", action="store_true", help="skip multirotor/rotorpy/torch/tinympc"
+    )
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "benchmarks.md")
     parser.add_argument(
         "--compare", type=Path, metavar="OLD.md", help="print new / old medians per row"

@@ -168,9 +168,12 @@ class LinearMpc:
             if config.disturbance_time_constant is None
             else 1.0 - math.exp(-config.dt / config.disturbance_time_constant)
         )
+        self._gradient, self._free = self._vector_matrices(self._gq)
+        # The entries of z the gradient uses (the stage weight on the rotor states is zero,
+        # so their references before the last step drop out): the row check's input.
+        self._used = np.flatnonzero(np.any(self._gradient != 0, axis=0))
         vectors, self.compiled = compiled_or_vm(self._vector_function(), compiled)
         self._vectors = BufferedFunction(vectors)
-        self._gradient, self._free = self._vector_matrices(self._gq)
         # (QP, gradient matrix, row check) with and without the yaw error in the cost (see
         # set_rotor_health); the yaw-free triple is built the first time it is needed.
         self._variants = {True: (self._qp, self._gradient, self._row_check(self._hessian))}
@@ -268,9 +271,11 @@ class LinearMpc:
         rows = np.vstack(
             [self._soft_scale[:, None] * (self._soft @ self._gamma), self._volt_matrix]
         )
-        free = np.zeros((len(rows), gradient.shape[1]))
-        free[:, : self._free.shape[1]] = self._free
-        return RowCheck(hessian, gradient, rows, free)
+        if np.any(np.delete(gradient, self._used, axis=1)):
+            raise RuntimeError(
+                "internal: the yaw-free gradient uses an entry the healthy one does not"
+            )
+        return RowCheck(hessian, gradient[:, self._used], rows, self._free)
 
     def _bounds(self, health) -> tuple[np.ndarray, ...]:
         """``(box low, box high, row low, row high)`` of the plan and the rows for a
@@ -395,7 +400,8 @@ class LinearMpc:
         names = ["state", "s_meas", "rows", "x_prev", "s_prev", "psi_prev", "p_prev", "d", "alpha"]
         names += ["feedforward", "offset", "pinned"]
         inputs = [state, s_meas, rows_flat, x_prev, s_prev, psi_prev, p_prev, d, alpha, *health]
-        return ca.Function("lmpc_prepare", inputs, [stacked], names, ["z"])
+        used = stacked[[int(i) for i in self._used]]
+        return ca.Function("lmpc_prepare", inputs, [stacked, used], names, ["z", "z_used"])
 
     def _vector_matrices(self, gq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``q_u = G @ z`` and ``[soft_free; volt_free] = F @ z[:nx + 6]`` for ``z = [x0; d;
@@ -422,7 +428,9 @@ class LinearMpc:
         alpha = self._alpha if (estimate and previous is not None) else 0.0
         if previous is None:
             previous = (np.zeros(self.n_states), np.zeros(self.n_rotors), 0.0, np.zeros(3))
-        (z,) = self._vectors(state[:12], s_meas, rows.ravel(), *previous, self.disturbance, alpha)
+        z, self._z_used = self._vectors(
+            state[:12], s_meas, rows.ravel(), *previous, self.disturbance, alpha
+        )
         nx = self.n_states
         x0, disturbance = z[:nx].copy(), z[nx : nx + 6].copy()
         answer = self._solve_qp(z) if self._plan_problem is None else self._solve_plan(z)
@@ -459,7 +467,7 @@ class LinearMpc:
     def _solve_qp(self, z: np.ndarray) -> QpAnswer:
         """The hover QP: the unconstrained answer if it meets every row, else OSQP."""
         if self._check is not None:
-            flat = self._check.solve(z)
+            flat = self._check.solve(self._z_used, z[: self.n_states + 6])
             if flat is not None:
                 self._osqp_warm = False
                 return self._unconstrained(flat)

@@ -8,7 +8,7 @@ soft rows ``|soft S + f_c| <= 1 + sigma`` (relative to their limits), the voltag
 the KKT conditions then hold with all row multipliers zero and the multiplier of
 ``sigma >= 0`` equal to ``rho_1 >= 0``. With the hover linearisation ``g = G z`` is linear
 in the step's vector ``z = [x0, d, x_ref, s_ref]``, so the plan and every row value are
-one matrix product, ``[S*; soft S* + f_c; volt S* + f_v] = M z``, checked against fixed
+two matrix products, ``S* = K z`` and ``[soft; volt] S* + f``, checked against fixed
 bounds. Only when a row would be violated does the MPC call the QP solver (OSQP).
 
 On smooth references (the Crazyflie circle: no row active) a step is then one compiled
@@ -32,32 +32,37 @@ class RowCheck:
     hessian : (nN, nN) array
         Hessian in the commands ``S`` (positive definite).
     gradient : (nN, m) array
-        ``g = gradient @ z``.
+        ``g = gradient @ z_used`` (the entries of ``z`` the gradient uses).
     rows : (n_r, nN) array
         The constrained rows on ``S``: soft rows (relative), then voltage rows.
-    free : (n_r, m) array
-        Their parts that do not depend on ``S``: ``row values = rows @ S + free @ z``.
+    free : (n_r, m_f) array
+        Their parts that do not depend on ``S``: ``row values = rows @ S + free @ z_free``
+        (``z_free = [x0, d]``).
     """
 
     def __init__(self, hessian, gradient, rows, free) -> None:
         factor = scipy.linalg.cho_factor(hessian)
-        gain = -scipy.linalg.cho_solve(factor, gradient)
+        # Two products, the plan and then the rows, move 2.5x fewer matrix bytes than one
+        # product with the rows' gain folded in: 11 against 17-20 us on the Crazyflie
+        # (300 x 422), the same run.
+        self.gain = np.ascontiguousarray(-scipy.linalg.cho_solve(factor, gradient))
+        self.rows = np.ascontiguousarray(rows)
+        self.free = np.ascontiguousarray(free)
         self.n_u = hessian.shape[0]
-        # One product gives the plan and every row (C order: a contiguous gemv).
-        self.matrix = np.ascontiguousarray(np.vstack([gain, rows @ gain + free]))
-        self.low = np.full(len(self.matrix), -np.inf)
-        self.high = np.full(len(self.matrix), np.inf)
+        self.low = np.full(self.n_u + len(rows), -np.inf)
+        self.high = np.full(self.n_u + len(rows), np.inf)
 
     def set_bounds(self, box_low, box_high, row_low, row_high) -> None:
         """Bounds of the plan (nN,) and of the rows (n_r,) (``-inf``/``inf``: released)."""
         self.low[:] = np.concatenate([box_low, row_low])
         self.high[:] = np.concatenate([box_high, row_high])
 
-    def solve(self, z: np.ndarray) -> np.ndarray | None:
+    def solve(self, z_used: np.ndarray, z_free: np.ndarray) -> np.ndarray | None:
         """The plan ``S`` (nN,) when it meets every bound, else ``None``."""
-        values = self.matrix @ z
+        plan = self.gain @ z_used
+        values = np.concatenate([plan, self.rows @ plan + self.free @ z_free])
         if (values >= self.low).all() and (values <= self.high).all():
-            return values[: self.n_u]
+            return plan
         return None
 
 
