@@ -58,6 +58,29 @@ def _c_stdout_to_null():
             os.close(saved)
 
 
+class _Timed:
+    """A controller wrapper that times every call: wall time (``perf_counter``) and the
+    thread's CPU time (``thread_time``). On a loaded machine the wall time's tail is the
+    scheduler's (a preempted step waits one time slice, about 4 ms); the CPU time counts
+    only the work the step did, so its tail shows the algorithm's own outliers."""
+
+    def __init__(self, controller) -> None:
+        self._controller = controller
+        self.rate = controller.rate
+        self.wall: list[float] = []
+        self.cpu: list[float] = []
+
+    def __getattr__(self, name):  # set_reference, reset, internals: the wrapped one's
+        return getattr(self._controller, name)
+
+    def __call__(self, t, measured, reference):
+        wall, cpu = time.perf_counter(), time.thread_time()
+        command = self._controller(t, measured, reference)
+        self.cpu.append(time.thread_time() - cpu)
+        self.wall.append(time.perf_counter() - wall)
+        return command
+
+
 def _tinympc_missing(peers) -> str | None:
     """Why the TinyMPC row is not run, or ``None``."""
     installed = importlib.util.find_spec("tinympc") is not None
@@ -109,7 +132,7 @@ def _controllers(model, reference, compiled: bool | None):
 
 def _fly(model, reference, make, motors, duration, compiled, quiet=False):
     start = time.perf_counter()
-    controller = make()
+    controller = _Timed(make())
     built = time.perf_counter() - start
     with _c_stdout_to_null() if quiet else contextlib.nullcontext():
         result = rotoropt.fly(
@@ -150,7 +173,7 @@ def run(quick: bool = False, peers=None) -> dict:
             model, reference, make, motors, duration, compiled, quiet=label == TINY
         )
         stats = controller.statistics()
-        times = np.asarray(controller._times) * 1e3
+        times, cpu = np.asarray(controller.wall) * 1e3, np.asarray(controller.cpu) * 1e3
         step = summary(times)
         rows.append(
             {
@@ -158,6 +181,8 @@ def run(quick: bool = False, peers=None) -> dict:
                 "steps": len(times),
                 **{f"{k}_ms": step[k] for k in ("median", "q1", "q3")},
                 "p99_ms": float(np.percentile(times, 99)),
+                "cpu_median_ms": float(np.median(cpu)),
+                "cpu_p99_ms": float(np.percentile(cpu, 99)),
                 "iterations": stats.iterations_median,
                 "failures": stats.failures,
                 "capped": stats.iteration_limited,
@@ -176,19 +201,22 @@ def run(quick: bool = False, peers=None) -> dict:
         "(the lag-off rows: ideal actuators, as their model assumes), "
         f"{duration:g} s, 50 Hz, N = 20, 4 inputs; each control step timed around the whole "
         "controller call, Python included: median, interquartile range and 99th percentile "
-        "over the flight's steps. The baselines are `LinearMpc` with only the QP route "
+        "over the flight's steps, and the same for the thread's CPU time (`CPU`: without the "
+        "time the step waited for a core). The baselines are `LinearMpc` with only the QP route "
         "replaced (benchmarks/mpc_baselines.py): the same references, estimate and "
         "bookkeeping.",
         "",
         "| controller | steps | median (ms) | IQR (ms) | p99 (ms) | p99 / median "
+        "| CPU median (ms) | CPU p99 / median "
         "| QP iterations (median) | failures | capped | RMSE (mm) | build (s) |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         lines.append(
             f"| {r['controller']} | {r['steps']} | {r['median_ms']:.3f} | "
             f"{r['q1_ms']:.3f} - {r['q3_ms']:.3f} | {r['p99_ms']:.3f} | "
-            f"{r['p99_ms'] / r['median_ms']:.1f} | {r['iterations']:g} | {r['failures']} | "
+            f"{r['p99_ms'] / r['median_ms']:.1f} | {r['cpu_median_ms']:.3f} | "
+            f"{r['cpu_p99_ms'] / r['cpu_median_ms']:.1f} | {r['iterations']:g} | {r['failures']} | "
             f"{r['capped']} | {r['rmse_mm']:.2f} | {r['build_s']:.1f} |"
         )
     lines += ["", *skipped] if skipped else []
@@ -245,7 +273,16 @@ def _goal_lines(by: dict) -> list[str]:
             lmpc["median_ms"] / by[TINY]["median_ms"],
             GOAL_TINY,
         )
-    add(f"LMPC p99 / median <= {GOAL_P99:g}", lmpc["p99_ms"] / lmpc["median_ms"], GOAL_P99)
+    add(
+        f"LMPC p99 / median <= {GOAL_P99:g} (wall time, with this run's load)",
+        lmpc["p99_ms"] / lmpc["median_ms"],
+        GOAL_P99,
+    )
+    add(
+        f"LMPC p99 / median <= {GOAL_P99:g} (the step's CPU time)",
+        lmpc["cpu_p99_ms"] / lmpc["cpu_median_ms"],
+        GOAL_P99,
+    )
     osqp = by.get("linear MPC, 12 + 4 states, OSQP every step (solver='osqp')")
     if osqp is not None:
         add(
@@ -274,7 +311,7 @@ def _fast_circle(model, quick: bool, compiled, figures: list) -> list[str]:
             model, reference=reference, compiled=compiled, linearisation=mode
         )
         controller, result, _ = _fly(model, reference, make, True, duration, compiled)
-        times = np.asarray(controller._times) * 1e3
+        times = np.asarray(controller.wall) * 1e3
         rmse = _rmse_after(result, 0.0 if quick else period) * 1e3
         step = summary(times)
         figures.append(Figure(SECTION, case, f"LTV {mode}, time per control step", "ms", **step))

@@ -55,11 +55,16 @@ _QUICK_FIGURES = {
         for controller in (
             "linear MPC, 12 states (lag off, ideal actuators)",
             "linear MPC, 12 + 4 states (default)",
+            "linear MPC, 12 + 4 states, OSQP every step (solver='osqp')",
+            "linear MPC, 12 + 4 states, LTV (linearisation='plan')",
+            # The TinyMPC row is a peer's: left out with --no-peers.
+            "sparse-OSQP baseline, 12 + 4 states (same QP, not condensed)",
             "nonlinear MPC RTI, 12 states (lag off, ideal actuators)",
             "nonlinear MPC RTI, 12 + 4 states (default)",
         )
         for what in ("time per control step", "build")
-    },
+    }
+    | {f"LTV {mode}, time per control step" for mode in ("hover", "plan")},
     "PID tuning": {
         "tune_pid wall, cold cache (compile)",
         "tune_pid wall, warm cache",
