@@ -331,6 +331,7 @@ class LinearMpc:
         self._time_limited = 0
         self.last_step: MpcStep | None = None
         self._osqp_warm = True
+        self._no_slack = np.zeros(self.config.horizon)
         self._ltv_last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._qp.reset()
         self.set_rotor_health(np.ones(self.n_rotors))
@@ -437,15 +438,17 @@ class LinearMpc:
         plan = answer.plan
         self._limited += answer.capped
         self._time_limited += answer.time_limited
-        failed = plan is None or not np.isfinite(disturbance).all()
+        # NaN and inf propagate through the sum: one reduction instead of isfinite + all.
+        failed = plan is None or not math.isfinite(float(disturbance.sum()))
         slack = np.zeros((self.config.horizon, 7))
         if failed:
             self._failures += 1
             plan = np.vstack([self._plan[1:], self._plan[-1:]])
         else:
             self.disturbance = disturbance
-            # The allowance sigma_k limit_j of each soft row (sigma_k is relative).
-            slack = answer.sigma[:, None] * self._soft_limits[None, :]
+            if answer.sigma is not self._no_slack:  # the unconstrained route: zero
+                # The allowance sigma_k limit_j of each soft row (sigma_k is relative).
+                slack = answer.sigma[:, None] * self._soft_limits[None, :]
         # The QP meets the box to its tolerance; the applied input meets it exactly.
         applied = np.minimum(np.maximum(plan[0], self.health.low), self.health.high)
         self._plan, self._applied = plan, applied
@@ -507,8 +510,8 @@ class LinearMpc:
 
     def _unconstrained(self, flat: np.ndarray) -> QpAnswer:
         return QpAnswer(
-            plan=flat.reshape(self.config.horizon, self.n_rotors).copy(),
-            sigma=np.zeros(self.config.horizon),
+            plan=flat.reshape(self.config.horizon, self.n_rotors),  # flat is a new array
+            sigma=self._no_slack,
             status="solved",  # exactly: the unconstrained answer meets every row
             capped=False,
             time_limited=False,
