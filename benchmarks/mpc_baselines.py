@@ -23,8 +23,8 @@ import osqp
 import scipy.sparse as sp
 
 import rotoropt
-from rotoropt._mpc_qp import QpAnswer  # the QP answer the MPC's bookkeeping reads
-from rotoropt._osqp_call import report, solver_output_to_log
+from rotoropt.mpc._osqp_call import report, solver_output_to_log
+from rotoropt.mpc._qp import QpAnswer  # the QP answer the MPC's bookkeeping reads
 
 __all__ = ["SparseOsqpMpc", "TinyMpcMpc"]
 

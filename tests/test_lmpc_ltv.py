@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import rotoropt
-from rotoropt._lmpc import LinearMpc
-from rotoropt._mpc_common import MpcConfig
+from rotoropt.mpc._config import MpcConfig
+from rotoropt.mpc._linear import LinearMpc
 from rotoropt.mpc._ltv import condense_ltv, heading_step, stage_function
 
 
@@ -68,7 +68,7 @@ def test_ltv_tracks_the_fast_circle_markedly_better(crazyflie):
     model's error there is several m/s^2, which only the lagging disturbance estimate
     carries; linearised along the plan the MPC tracks at least twice as well after the
     first lap (measured 14 against 5 mm over the whole flight)."""
-    reference = rotoropt.circle(1.0, 2.6, center=(0.0, 0.0, -1.0))
+    reference = rotoropt.references.circle(1.0, 2.6, center=(0.0, 0.0, -1.0))
     rmse = {}
     for mode in ("hover", "plan"):
         mpc = LinearMpc(crazyflie, reference=reference, linearisation=mode)
@@ -82,7 +82,7 @@ def test_ltv_and_hover_agree_on_hover_hold(crazyflie):
     """Holding a point 0.1 m away, near hover where the hover linearisation is the plan's:
     both MPCs fly the same path to 2 % of the offset (measured 0.3 %: what the model
     adds beyond the linearisation over a 0.1 m move)."""
-    reference = rotoropt.hold((0.1, 0.0, -1.0))
+    reference = rotoropt.references.hold((0.1, 0.0, -1.0))
     x0 = np.zeros(12)
     x0[2] = -1.0
     paths = []
@@ -97,7 +97,7 @@ def test_ltv_and_hover_agree_on_hover_hold(crazyflie):
 
 def test_ltv_flights_are_deterministic(crazyflie):
     """A reused (reset) controller and a new one fly the LTV flight bit for bit."""
-    reference = rotoropt.circle(1.0, 2.6, center=(0.0, 0.0, -1.0))
+    reference = rotoropt.references.circle(1.0, 2.6, center=(0.0, 0.0, -1.0))
     digests = []
     first = LinearMpc(crazyflie, reference=reference, linearisation="plan")
     for mpc in (first, first, LinearMpc(crazyflie, reference=reference, linearisation="plan")):
@@ -112,7 +112,7 @@ def test_ltv_prediction_is_the_models_simulation_of_the_plan(crazyflie):
     order in the plan's change from the shifted previous one (measured 5e-8 m over the
     0.4 s horizon; the hover model's prediction of the same inputs is off by 14 mm, so
     the bounds 1e-6 and 1e-3 m separate the two)."""
-    reference = rotoropt.circle(1.0, 2.6, center=(0.0, 0.0, -1.0))
+    reference = rotoropt.references.circle(1.0, 2.6, center=(0.0, 0.0, -1.0))
     mpc = LinearMpc(crazyflie, reference=reference, linearisation="plan")
     rotoropt.fly(crazyflie, reference, controller=mpc, duration=1.0)
     step = mpc.last_step

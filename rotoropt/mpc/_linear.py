@@ -56,13 +56,13 @@ from rotoropt.mpc._config import (
     wrap_expr,
 )
 from rotoropt.mpc._health import health_plan
+from rotoropt.mpc._ltv import LINEARISATIONS, PlanProblem, heading_step
 from rotoropt.mpc._qp import CondensedQp, QpAnswer
 from rotoropt.mpc._records import MpcStep
 from rotoropt.mpc._records import internals as mpc_internals
+from rotoropt.mpc._unconstrained import RowCheck, check_rows
 from rotoropt.physics._frames import rot_z
 from rotoropt.vehicle._parts import Vehicle
-from rotoropt.mpc._ltv import LINEARISATIONS, PlanProblem, heading_step
-from rotoropt.mpc._unconstrained import RowCheck, check_rows
 
 __all__ = ["LinearMpc", "MpcStep", "SOLVERS"]
 

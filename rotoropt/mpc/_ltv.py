@@ -26,9 +26,9 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from rotoropt._frames import rotation_inertial_from_body
-from rotoropt._integrators import RK4, explicit_rk_step
-from rotoropt._nmpc_model import FLOOR, lag_step
+from rotoropt.model._integrators import RK4, explicit_rk_step
+from rotoropt.mpc._nmpc_model import FLOOR, lag_step
+from rotoropt.physics._frames import rotation_inertial_from_body
 
 __all__ = ["LINEARISATIONS", "PlanProblem", "condense_ltv", "heading_step", "stage_function"]
 
@@ -103,13 +103,13 @@ class PlanProblem:
     voltage : (a_c, a_s) arrays (n,), optional
         The voltage rows' slopes (with the lag).
     compiled : bool, optional
-        Compile the trajectory Function to C (see :func:`rotoropt._codegen.compiled_or_vm`).
+        Compile the trajectory Function to C (see :func:`rotoropt._util.codegen.compiled_or_vm`).
     """
 
     def __init__(self, hover, horizon: int, soft, weights, input_weight: float, voltage,
                  compiled: bool | None) -> None:  # fmt: skip
-        from rotoropt._codegen import compiled_or_vm
-        from rotoropt._fast_call import BufferedFunction
+        from rotoropt._util.codegen import compiled_or_vm
+        from rotoropt._util.fast_call import BufferedFunction
 
         self.horizon, self.n, self.nx = horizon, hover.n_inputs, hover.n_states
         step = heading_step(hover.model, hover, hover.dt)

@@ -1,6 +1,6 @@
 r"""The linear MPC's QP solved without constraints first, with a check of every row.
 
-The condensed QP (:mod:`rotoropt._lmpc`) is ``min 1/2 S^T H S + g^T S + rho_2/2 |sigma|^2
+The condensed QP (:mod:`rotoropt.mpc._linear`) is ``min 1/2 S^T H S + g^T S + rho_2/2 |sigma|^2
 + rho_1 1^T sigma`` over the commands ``S`` and the slacks ``sigma >= 0``, subject to the
 soft rows ``|soft S + f_c| <= 1 + sigma`` (relative to their limits), the voltage rows
 ``v_low <= volt S + f_v <= v_high`` and the box. Its unconstrained minimiser with
