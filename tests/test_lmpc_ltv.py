@@ -1,6 +1,9 @@
 """The linear MPC linearised along its previous plan (issue #11, point 4)."""
 
 import hashlib
+import os
+import subprocess
+import sys
 
 import casadi as ca
 import numpy as np
@@ -66,8 +69,9 @@ def test_condensing_is_the_time_varying_recursion():
 def test_ltv_tracks_the_fast_circle_markedly_better(crazyflie):
     """The fast circle (r = 1 m in 2.6 s, 31 deg of tilt, the study's case): the hover
     model's error there is several m/s^2, which only the lagging disturbance estimate
-    carries; linearised along the plan the MPC tracks at least twice as well after the
-    first lap (measured 14 against 5 mm over the whole flight)."""
+    carries; linearised along the plan the MPC tracks more than three times as well
+    after the first lap (measured 19.1 against 2.6 mm over 7.8 s; the bound 0.3 leaves
+    room for the shorter flight here)."""
     reference = rotoropt.references.circle(1.0, 2.6, center=(0.0, 0.0, -1.0))
     rmse = {}
     for mode in ("hover", "plan"):
@@ -75,7 +79,7 @@ def test_ltv_tracks_the_fast_circle_markedly_better(crazyflie):
         flight = rotoropt.fly(crazyflie, reference, controller=mpc, duration=5.2)
         rmse[mode] = _steady_rmse(flight, 2.6)
         assert mpc.statistics().failures == 0
-    assert rmse["plan"] < 0.5 * rmse["hover"]
+    assert rmse["plan"] < 0.3 * rmse["hover"]
 
 
 def test_ltv_and_hover_agree_on_hover_hold(crazyflie):
@@ -128,3 +132,38 @@ def test_ltv_prediction_is_the_models_simulation_of_the_plan(crazyflie):
     hover = (free + mpc._gamma @ step.inputs.ravel()).reshape(predicted.shape)
     hover_gap = np.max(np.abs(hover[:, 0:3] - simulated))
     assert gap < 1e-6 and hover_gap > 1e-3
+
+
+_LTV_FLIGHT = """
+import hashlib
+import os
+import subprocess
+import sys
+import numpy as np
+import rotoropt
+from rotoropt.mpc._linear import LinearMpc
+model = rotoropt.Model(rotoropt.load_vehicle("crazyflie"))
+reference = rotoropt.references.circle(1.0, 2.6)
+mpc = LinearMpc(model, reference=reference, linearisation="plan")
+flight = rotoropt.fly(model, reference, controller=mpc, duration=0.4)
+print(hashlib.sha256(np.ascontiguousarray(flight.state).tobytes()).hexdigest())
+"""
+
+
+def test_ltv_flight_identical_under_load_and_with_one_blas_thread():
+    """As tests/test_mpc_determinism.py for the default MPCs: the LTV flight (its Hessian
+    is a BLAS product every step) with two CPU hogs and the default BLAS threads, and in
+    a quiet child with one BLAS thread, bit for bit."""
+    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
+    try:
+        loaded = subprocess.run(
+            [sys.executable, "-c", _LTV_FLIGHT], capture_output=True, text=True, check=True
+        ).stdout
+    finally:
+        for hog in hogs:
+            hog.kill()
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+    quiet = subprocess.run(
+        [sys.executable, "-c", _LTV_FLIGHT], capture_output=True, text=True, check=True, env=env
+    ).stdout
+    assert len(loaded.strip()) == 64 and loaded == quiet

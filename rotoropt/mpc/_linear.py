@@ -1,4 +1,4 @@
-r"""Linear MPC on the hover linearisation, a condensed QP solved with OSQP.
+r"""Linear MPC on the hover linearisation (or, as an option, along its previous plan).
 
 Formulation (heading coordinates, see :mod:`rotoropt.mpc._config`): the state is
 the 12-vector relative to the vehicle's own position and yaw, extended (with
@@ -25,8 +25,11 @@ limits, one slack ``sigma_k`` per step (an exact L1 penalty ``rho_1`` plus the
 quadratic ``rho_2``), and the speed loop's linearised voltage
 kept in its range (hard rows, always feasible). The Hessian and the constraint
 matrix are built once (:mod:`rotoropt.mpc._qp`); each step computes the references
-with one (compiled) CasADi call and the QP vectors with two matrix products, updates
-``q``, ``l`` and ``u`` and warm-starts from the previous answer shifted by one step.
+with one (compiled) CasADi call. The QP's unconstrained answer (one product) is its
+exact answer when it meets every row (:mod:`rotoropt.mpc._unconstrained`); otherwise
+OSQP gets the vectors (two more products), updates ``q``, ``l`` and ``u`` and
+warm-starts from the previous answer shifted by one step. ``linearisation="plan"``
+re-linearises along the shifted previous plan every step (:mod:`rotoropt.mpc._ltv`).
 """
 
 from __future__ import annotations
@@ -61,7 +64,7 @@ from rotoropt.mpc._qp import CondensedQp, QpAnswer
 from rotoropt.mpc._records import MpcStep
 from rotoropt.mpc._records import internals as mpc_internals
 from rotoropt.mpc._unconstrained import RowCheck, check_rows
-from rotoropt.physics._frames import rot_z
+from rotoropt.physics._frames import rot_z, rotation_inertial_from_body
 from rotoropt.vehicle._parts import Vehicle
 
 __all__ = ["LinearMpc", "MpcStep", "SOLVERS"]
@@ -82,7 +85,8 @@ _CHECK_TERMINATION = 1
 
 
 class LinearMpc:
-    """Linear MPC on the hover linearisation (OSQP), a controller for ``rotoropt.fly``.
+    """Linear MPC, a controller for ``rotoropt.fly``: hover (or plan) linearisation,
+    the condensed QP solved exactly without constraints when no row is active, else OSQP.
 
     Parameters
     ----------
@@ -392,6 +396,13 @@ class LinearMpc:
             predicted = ca.DM(hover.a) @ x_prev + ca.DM(hover.b) @ s_prev + ca.DM(hover.e) @ d
         rows_idx = list(DISTURBANCE_ROWS)
         innovation = (measured - predicted)[rows_idx]
+        if self.linearisation == "plan":
+            # d acts on the body axes (Model.dynamics' velocity rows), the state's velocity
+            # is inertial in the heading frame: compare the body velocities. At hover the
+            # two agree; at 31 deg of tilt the heading-frame innovation put the estimate on
+            # the wrong axes and left 0.17 m/s^2 of it on the fast circle.
+            body = rotation_inertial_from_body(predicted[6], predicted[7], predicted[8]).T
+            innovation[0:3] = state[3:6] - body @ predicted[3:6]
         d_new = d + alpha * ca.DM(np.linalg.pinv(hover.e[rows_idx])) @ innovation
         rows = ca.reshape(rows_flat, 11, horizon + 1).T
         x0, x_ref, s_ref = hover.targets_expr(state, rows, d_new, health)
