@@ -61,6 +61,7 @@ _QUICK_FIGURES = {
             "sparse-OSQP baseline, 12 + 4 states (same QP, not condensed)",
             "nonlinear MPC RTI, 12 states (lag off, ideal actuators)",
             "nonlinear MPC RTI, 12 + 4 states (default)",
+            "nonlinear MPC RTI, 12 + 4 states, previous path (8 inflow steps, OSQP every step)",
         )
         for what in ("time per control step", "build")
     }
