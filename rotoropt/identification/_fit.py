@@ -27,6 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rotoropt.physics._rigid_body import N_BODY_STATES
+
 from ._shooting import Shooting
 from ._unknowns import Unknowns
 
@@ -58,7 +60,7 @@ def initial_nodes(shooting: Shooting, z0: np.ndarray, fallback: np.ndarray) -> n
     if shooting.chained_speeds:
         x = nodes[0].copy()
         for j in range(shooting.time.size - 1):
-            x[:12] = nodes[j, :12]
+            x[:N_BODY_STATES] = nodes[j, :12]
             x = np.asarray(shooting.step(x, shooting.inputs[j], z0)).ravel()
             nodes[j + 1, 12:-3] = x[12:-3]
     return nodes[shooting.starts]

@@ -21,7 +21,7 @@ from rotoropt._util.codegen import compile_function
 from rotoropt._util.fast_call import BoundFunction
 from rotoropt.model._integrators import RK4, explicit_rk_step
 from rotoropt.model._model import Model
-from rotoropt.physics._rigid_body import STATE_NAMES
+from rotoropt.physics._rigid_body import N_BODY_STATES, STATE_NAMES
 
 from ._log import FlightLog
 from ._unknowns import Unknowns
@@ -85,8 +85,8 @@ def motor_substeps(model: Model, dt: float) -> int:
     from rotoropt.analysis._allocation import hover_rotor_speeds
 
     hover = hover_rotor_speeds(model)
-    x = np.concatenate([np.zeros(12), hover])
-    torque = model.wrench(x[:12], hover, np.zeros(3))[3]
+    x = np.concatenate([np.zeros(N_BODY_STATES), hover])
+    torque = model.wrench(x[:N_BODY_STATES], hover, np.zeros(3))[3]
     volts = model.hold_voltage(hover, torque)
     a = np.asarray(model.dynamics_motors_wind_jacobian(x, volts, np.zeros(3))[0])
     tau = -1.0 / np.diag(a)[12:]
@@ -99,9 +99,11 @@ def _step(model: Model, dt: float, motors: bool, z, p) -> ca.Function:
     rate ``u[n:]``. The state ends with the wind (NED m/s), constant over a segment."""
     n = model.n_rotors
     if motors:
-        x, volts = ca.SX.sym("x", 12 + n + 3), ca.SX.sym("u", n)
-        wind = x[12 + n :]
-        xdot = ca.vertcat(model.dynamics_motors_param(x[: 12 + n], volts, wind, p), 0, 0, 0)
+        x, volts = ca.SX.sym("x", N_BODY_STATES + n + 3), ca.SX.sym("u", n)
+        wind = x[N_BODY_STATES + n :]
+        xdot = ca.vertcat(
+            model.dynamics_motors_param(x[: N_BODY_STATES + n], volts, wind, p), 0, 0, 0
+        )
         f = ca.Function("f", [x, volts, z], [xdot], ["x", "u", "z"], ["xdot"])
         return explicit_rk_step(f, dt, RK4, substeps=motor_substeps(model, dt))
     # The time fraction tau of the step rides along as the last state (tau_dot = 1/dt,
@@ -112,7 +114,7 @@ def _step(model: Model, dt: float, motors: bool, z, p) -> ca.Function:
     # The rotors' acceleration reacts on the airframe (rotor inertia); the model's accel
     # form is dynamics_param when the acceleration is zero.
     speed = mean + (xa[15] - 0.5) * dt * slope
-    body = model._dynamics_accel_param(xa[:12], speed, slope, xa[12:15], p)
+    body = model._dynamics_accel_param(xa[:N_BODY_STATES], speed, slope, xa[12:15], p)
     f = ca.Function("f", [xa, u, z], [ca.vertcat(body, 0, 0, 0, 1 / dt)])
     augmented = explicit_rk_step(f, dt, RK4)
     x = ca.SX.sym("x", 15)

@@ -30,6 +30,7 @@ import casadi as ca
 import numpy as np
 
 from rotoropt.physics._frames import rotation_body_from_inertial
+from rotoropt.physics._rigid_body import RATES
 
 from ._log import FlightLog, resample
 
@@ -120,7 +121,7 @@ def read_ulog(
     body_rates = np.column_stack([rates.data[f"xyz[{i}]"] for i in range(3)])
     # One state time base: the rate topic's (the fastest in PX4 logs).
     state = np.full((t_rates.size, 12), np.nan)
-    state[:, 9:12] = body_rates
+    state[:, RATES] = body_rates
     for k in range(3):
         state[:, 6 + k] = np.interp(t_rates, t_att, euler[:, k])
     position = _topic(ulog, "vehicle_local_position")

@@ -29,6 +29,7 @@ import numpy as np
 from rotoropt.analysis._linearise import linearize
 from rotoropt.analysis._trim import Trim
 from rotoropt.model._model import Model
+from rotoropt.physics._rigid_body import N_BODY_STATES
 
 __all__ = ["ActuatorLag", "actuator_lag", "speed_loop_gain"]
 
@@ -104,7 +105,7 @@ def actuator_lag(
     n = model.n_rotors
     motors = linearize(model, trim, inputs="voltage")
     # The rotor-speed rows of the motor linearisation: dOmega_i/dt = -Omega_i / tau_i + ...
-    poles = np.diag(np.asarray(motors.A)[12:, 12:])
+    poles = np.diag(np.asarray(motors.A)[N_BODY_STATES:, N_BODY_STATES:])
     if not np.all(poles < 0):
         raise ValueError(f"{model.vehicle.name}: motor poles {poles} are not all stable")
     tau = -1.0 / poles
@@ -114,7 +115,7 @@ def actuator_lag(
     # hold voltage at zero airspeed (the same as fly's speed loop).
     sym = ca.SX if model.symbol is ca.SX else ca.MX
     omega = sym.sym("omega", n)
-    torque = model.wrench(ca.DM.zeros(12), omega, ca.DM.zeros(3))[3]
+    torque = model.wrench(ca.DM.zeros(N_BODY_STATES), omega, ca.DM.zeros(3))[3]
     hold = model.hold_voltage(omega, torque)
     inverse = ca.Function("motor_hold", [omega], [hold, ca.diag(ca.jacobian(hold, omega))])
     s_c, s = sym.sym("s_c", n), sym.sym("s", n)

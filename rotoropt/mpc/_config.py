@@ -24,19 +24,14 @@ from rotoropt.mpc._actuator import actuator_lag
 from rotoropt.mpc._preview import ReferencePreview as ReferencePreview
 from rotoropt.mpc._records import MpcStatistics as MpcStatistics
 from rotoropt.mpc._records import statistics as statistics
-from rotoropt.physics._frames import rot_z, rotation_inertial_from_body
+from rotoropt.physics._frames import rot_z, rotation_inertial_from_body, wrap_angle
+from rotoropt.physics._rigid_body import N_BODY_STATES, RATES, ROTOR_SPEEDS, VELOCITY
 
-__all__ = ["MpcConfig", "MpcStatistics", "MpcWeights", "ReferencePreview", "wrap_angle"]
+__all__ = ["MpcConfig", "MpcStatistics", "MpcWeights", "ReferencePreview"]
 
 # Rows of the 12-state vector where an unknown constant acceleration can enter the
 # disturbance model: body accelerations (u, v, w) and angular accelerations (p, q, r).
 DISTURBANCE_ROWS = (3, 4, 5, 9, 10, 11)
-
-
-def wrap_angle(angle):
-    """Wrap angles (rad) to ``(-pi, pi]``; works element-wise on arrays."""
-    wrapped = np.mod(np.asarray(angle, dtype=float) + np.pi, 2 * np.pi) - np.pi
-    return np.where(wrapped == -np.pi, np.pi, wrapped)
 
 
 @dataclass(frozen=True)
@@ -241,23 +236,23 @@ class HoverModel:
         self.n_inputs = n
         self.trim = trim(model)
         self.lag = actuator_lag(model, self.trim, gain=speed_loop_gain) if lag else None
-        self.n_states = nx = 12 + n if lag else 12
+        self.n_states = nx = N_BODY_STATES + n if lag else N_BODY_STATES
         self.omega_hover = self.trim.rotor_speed.copy()
         continuous = linearize(model, self.trim, inputs="rotor_speed")
         # d Omega / d s = Omega_h / 2 at s = 0.
         b_s = np.asarray(continuous.B) * (self.omega_hover / 2.0)[None, :]
         a_full, b_full = np.zeros((nx, nx)), np.zeros((nx, n))
-        a_full[:12, :12] = continuous.A
+        a_full[:N_BODY_STATES, :N_BODY_STATES] = continuous.A
         if self.lag is None:
-            b_full[:12] = b_s
+            b_full[:N_BODY_STATES] = b_s
         else:
             a_s, b_lag = self.lag.continuous()
             # The rotors' acceleration dOmega/dt = (Omega_h / 2) ds/dt reacts on the
             # airframe (Model.dynamics_accel; zero without rotor inertia).
             reaction = _acceleration_jacobian(model, self.trim) * (self.omega_hover / 2.0)
-            a_full[:12, 12:] = b_s + reaction @ a_s
-            b_full[:12] = reaction @ b_lag
-            a_full[12:, 12:], b_full[12:] = a_s, b_lag
+            a_full[:N_BODY_STATES, N_BODY_STATES:] = b_s + reaction @ a_s
+            b_full[:N_BODY_STATES] = reaction @ b_lag
+            a_full[N_BODY_STATES:, N_BODY_STATES:], b_full[ROTOR_SPEEDS] = a_s, b_lag
         self.continuous = (a_full, b_full)
         inject = np.zeros((nx, 6))
         inject[list(DISTURBANCE_ROWS), range(6)] = 1.0
@@ -315,9 +310,9 @@ class HoverModel:
         )
         velocity = ca.horzcat(rows[:, 3:5] @ rot.T, rows[:, 5])
         accel = ca.horzcat(rows[:, 6:8] @ rot.T, rows[:, 8])
-        yaw = [wrap_expr(rows[0, 9] - psi)]
+        yaw = [wrap_angle(rows[0, 9] - psi)]
         for k in range(1, n_rows):
-            yaw.append(yaw[-1] + wrap_expr(rows[k, 9] - rows[k - 1, 9]))
+            yaw.append(yaw[-1] + wrap_angle(rows[k, 9] - rows[k - 1, 9]))
         attitude, rates, inputs = self.feedforward_expr(velocity, accel, disturbance, health)
         x_ref = ca.horzcat(position, velocity, attitude, ca.vertcat(*yaw), rates, rows[:, 10])
         return x0, x_ref, inputs
@@ -366,10 +361,5 @@ def heading_state(state):
     in the heading frame, ``Rz(psi) R_bn v_b = R_bn(phi, theta, 0) v_b``, so that the
     position rate is exactly the velocity state (body velocities differ from it at
     second order in the tilt, which biases the height on a steady curve)."""
-    velocity = rotation_inertial_from_body(state[6], state[7], 0) @ state[3:6]
-    return ca.vertcat(ca.DM.zeros(3, 1), velocity, state[6:8], 0, state[9:12])
-
-
-def wrap_expr(angle):
-    """Wrap a CasADi angle expression (rad) to ``[-pi, pi]`` through ``atan2``."""
-    return ca.atan2(ca.sin(angle), ca.cos(angle))
+    velocity = rotation_inertial_from_body(state[6], state[7], 0) @ state[VELOCITY]
+    return ca.vertcat(ca.DM.zeros(3, 1), velocity, state[6:8], 0, state[RATES])

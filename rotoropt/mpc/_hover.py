@@ -7,13 +7,15 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 
+from rotoropt.physics._rigid_body import N_BODY_STATES
+
 __all__ = ["input_box", "measured_rotor_states", "terminal_weight"]
 
 
 def terminal_weight(hover, config) -> np.ndarray:
     """The Riccati matrix (nx, nx) of the infinite-horizon LQR on ``hover``'s discrete model
     with ``config``'s stage weights (none on the rotor states): the MPCs' terminal weight."""
-    extra = hover.n_states - 12
+    extra = hover.n_states - N_BODY_STATES
     q = scipy.linalg.block_diag(config.weights.state_matrix(), np.zeros((extra, extra)))
     r = config.weights.input * np.eye(hover.n_inputs)
     return scipy.linalg.solve_discrete_are(hover.a, hover.b, q, r)
@@ -41,7 +43,11 @@ def measured_rotor_states(hover, state: np.ndarray, previous: np.ndarray, low, h
     """Initial rotor states ``s`` (n,) in the box ``[low, high]``: from the rotor speeds of
     a (12 + n,) ``state``, else ``previous`` (the last command: exact for ideal actuators)."""
     n = hover.n_inputs
-    measured = len(state) >= 12 + n
-    s = (state[12 : 12 + n] / hover.omega_hover) ** 2 - 1.0 if measured else previous
+    measured = len(state) >= N_BODY_STATES + n
+    s = (
+        (state[N_BODY_STATES : N_BODY_STATES + n] / hover.omega_hover) ** 2 - 1.0
+        if measured
+        else previous
+    )
     # minimum/maximum: the same as np.clip at a third of its call overhead per step.
     return np.minimum(np.maximum(s, low), high)

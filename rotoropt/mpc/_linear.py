@@ -56,7 +56,6 @@ from rotoropt.mpc._config import (
     ReferencePreview,
     heading_state,
     statistics,
-    wrap_expr,
 )
 from rotoropt.mpc._health import health_plan
 from rotoropt.mpc._ltv import LINEARISATIONS, PlanProblem, heading_step
@@ -64,7 +63,8 @@ from rotoropt.mpc._qp import CondensedQp, QpAnswer
 from rotoropt.mpc._records import MpcStep
 from rotoropt.mpc._records import internals as mpc_internals
 from rotoropt.mpc._unconstrained import RowCheck, check_rows
-from rotoropt.physics._frames import rot_z, rotation_inertial_from_body
+from rotoropt.physics._frames import rot_z, rotation_inertial_from_body, wrap_angle
+from rotoropt.physics._rigid_body import N_BODY_STATES, RATES, VELOCITY
 from rotoropt.vehicle._parts import Vehicle
 
 __all__ = ["LinearMpc", "MpcStep", "SOLVERS"]
@@ -150,7 +150,7 @@ class LinearMpc:
         n = model.n_rotors
         self.n_rotors, self.n_states = n, hover.n_states
         q = scipy.linalg.block_diag(
-            config.weights.state_matrix(), np.zeros((hover.n_states - 12,) * 2)
+            config.weights.state_matrix(), np.zeros((hover.n_states - N_BODY_STATES,) * 2)
         )
         r = config.weights.input * np.eye(n)
         self.terminal = scipy.linalg.solve_discrete_are(hover.a, hover.b, q, r)
@@ -238,7 +238,9 @@ class LinearMpc:
         # rotor rows of the predicted state x_k (rows of x_1..x_{N-1} in Phi, Gamma, Psi).
         if hover.lag is not None:
             a_c, a_s, low, high = hover.lag.voltage_rows()
-            rotor = np.array([nx * (k - 1) + 12 + i for k in range(1, horizon) for i in range(n)])
+            rotor = np.array(
+                [nx * (k - 1) + N_BODY_STATES + i for k in range(1, horizon) for i in range(n)]
+            )
             lagged = np.vstack([np.zeros((n, n * horizon)), gamma[rotor]])
             self._volt_matrix = (
                 np.kron(np.eye(horizon), np.diag(a_c)) + np.tile(a_s, horizon)[:, None] * lagged
@@ -352,8 +354,10 @@ class LinearMpc:
     def rotor_states(self, state: np.ndarray, *, previous: np.ndarray | None = None):
         """Initial rotor states ``s`` (n,): from the rotor speeds of a (12 + n,) ``state``,
         else the previous command (``previous``, this MPC's by default); in the box."""
-        if len(state) >= 12 + self.n_rotors:
-            s = (state[12 : 12 + self.n_rotors] / self.hover.omega_hover) ** 2 - 1.0
+        if len(state) >= N_BODY_STATES + self.n_rotors:
+            s = (
+                state[N_BODY_STATES : N_BODY_STATES + self.n_rotors] / self.hover.omega_hover
+            ) ** 2 - 1.0
         else:
             s = self._applied if previous is None else previous
         # minimum/maximum: the same as np.clip at a third of its call overhead per step.
@@ -371,14 +375,14 @@ class LinearMpc:
         """
         hover, horizon, n, nx = self.hover, self.config.horizon, self.n_rotors, self.n_states
         sym = ca.SX
-        state, s_meas = sym.sym("state", 12), sym.sym("s_meas", n)
+        state, s_meas = sym.sym("state", N_BODY_STATES), sym.sym("s_meas", n)
         rows_flat = sym.sym("rows", 11 * (horizon + 1))
         x_prev, s_prev = sym.sym("x_prev", nx), sym.sym("s_prev", n)
         psi_prev, p_prev = sym.sym("psi_prev"), sym.sym("p_prev", 3)
         d, alpha = sym.sym("d", 6), sym.sym("alpha")
         # Rotor health (a HealthPlan's arrays), set when it changes, not every step.
         health = (sym.sym("feedforward", 2 + n, 6), sym.sym("offset", 6), sym.sym("pinned", n))
-        rotors = [s_meas] if nx > 12 else []
+        rotors = [s_meas] if nx > N_BODY_STATES else []
         # Disturbance estimate: the measured state in the previous step's heading
         # coordinates against the linear model's one-step prediction.
         now = heading_state(state)
@@ -386,8 +390,8 @@ class LinearMpc:
             rot_z(psi_prev)[:2, :2] @ (state[0:2] - p_prev[0:2]),
             state[2] - p_prev[2],
             now[3:8],
-            wrap_expr(state[8] - psi_prev),
-            now[9:12],
+            wrap_angle(state[8] - psi_prev),
+            now[RATES],
             *rotors,
         )
         if self.linearisation == "plan":  # the model's own step, as the plan predicts
@@ -402,11 +406,11 @@ class LinearMpc:
             # two agree; at 31 deg of tilt the heading-frame innovation put the estimate on
             # the wrong axes and left 0.17 m/s^2 of it on the fast circle.
             body = rotation_inertial_from_body(predicted[6], predicted[7], predicted[8]).T
-            innovation[0:3] = state[3:6] - body @ predicted[3:6]
+            innovation[0:3] = state[VELOCITY] - body @ predicted[3:6]
         d_new = d + alpha * ca.DM(np.linalg.pinv(hover.e[rows_idx])) @ innovation
         rows = ca.reshape(rows_flat, 11, horizon + 1).T
         x0, x_ref, s_ref = hover.targets_expr(state, rows, d_new, health)
-        if nx > 12:
+        if nx > N_BODY_STATES:
             x0, x_ref = ca.vertcat(x0, s_meas), ca.horzcat(x_ref, s_ref)
         stacked = ca.vertcat(x0, d_new, ca.vec(x_ref[1:, :].T), ca.vec(s_ref[:-1, :].T))
         names = ["state", "s_meas", "rows", "x_prev", "s_prev", "psi_prev", "p_prev", "d", "alpha"]
@@ -424,7 +428,7 @@ class LinearMpc:
         blocks = [self._soft_scale[:, None] * (self._soft @ free)]
         if self._n_v:
             n, nx = self.n_rotors, self.n_states
-            lagged = np.vstack([np.eye(n, nx + 6, 12), free[self._volt_rotor]])
+            lagged = np.vstack([np.eye(n, nx + 6, N_BODY_STATES), free[self._volt_rotor]])
             blocks.append(self._volt_gain[:, None] * lagged)
         return np.ascontiguousarray(gradient), np.ascontiguousarray(np.vstack(blocks))
 
@@ -441,7 +445,7 @@ class LinearMpc:
         if previous is None:
             previous = (np.zeros(self.n_states), np.zeros(self.n_rotors), 0.0, np.zeros(3))
         z, self._z_used = self._vectors(
-            state[:12], s_meas, rows.ravel(), *previous, self.disturbance, alpha
+            state[:N_BODY_STATES], s_meas, rows.ravel(), *previous, self.disturbance, alpha
         )
         nx = self.n_states
         x0, disturbance = z[:nx].copy(), z[nx : nx + 6].copy()

@@ -29,6 +29,7 @@ import numpy as np
 from rotoropt.model._integrators import RK4, explicit_rk_step
 from rotoropt.mpc._nmpc_model import FLOOR, lag_step
 from rotoropt.physics._frames import rotation_inertial_from_body
+from rotoropt.physics._rigid_body import N_BODY_STATES, PHI, PSI, ROTOR_SPEEDS, THETA, VELOCITY
 
 __all__ = ["LINEARISATIONS", "PlanProblem", "condense_ltv", "heading_step", "stage_function"]
 
@@ -50,14 +51,14 @@ def heading_step(model, hover, dt: float) -> ca.Function:
     n = model.n_rotors
     sym = ca.SX if model.symbol is ca.SX else ca.MX
     if hover.lag is None:
-        x, s, d = sym.sym("x", 12), sym.sym("s", n), sym.sym("d", 6)
+        x, s, d = sym.sym("x", N_BODY_STATES), sym.sym("s", n), sym.sym("d", 6)
         omega = hover.omega_hover * ca.sqrt(ca.fmax(1 + s, FLOOR))
         xdot = model.dynamics(x, omega) + ca.DM(hover.inject) @ d
         step = explicit_rk_step(ca.Function("ltv_f", [x, s, d], [xdot]), dt, RK4)
     else:
         step = lag_step(model, hover, dt, sym)
     x, s, d = sym.sym("x", hover.n_states), sym.sym("s", n), sym.sym("d", 6)
-    body = rotation_inertial_from_body(x[6], x[7], x[8]).T @ x[3:6]
+    body = rotation_inertial_from_body(x[PHI], x[THETA], x[PSI]).T @ x[VELOCITY]
     after = step(ca.vertcat(x[0:3], body, x[6:]), s, d)
     heading = rotation_inertial_from_body(after[6], after[7], after[8]) @ after[3:6]
     moved = ca.vertcat(after[0:3], heading, after[6:])
@@ -164,10 +165,12 @@ class PlanProblem:
             a_c, a_s = self._voltage
             # v_k = a_c s_c,k + a_s s_k; s_0 measured, s_k (k >= 1) the rotor rows of x_k.
             lagged = np.vstack(
-                [np.zeros((n, horizon * n)), gamma[:-1, 12:, :].reshape(-1, horizon * n)]
+                [np.zeros((n, horizon * n)), gamma[:-1, N_BODY_STATES:, :].reshape(-1, horizon * n)]
             )
             gain = np.tile(a_s, horizon)
             rows.append(np.kron(np.eye(horizon), np.diag(a_c)) + gain[:, None] * lagged)
-            rotor = np.concatenate([x0[12:], offset.reshape(horizon, nx)[:-1, 12:].ravel()])
+            rotor = np.concatenate(
+                [x0[ROTOR_SPEEDS], offset.reshape(horizon, nx)[:-1, N_BODY_STATES:].ravel()]
+            )
             free.append(gain * rotor)
         return hessian, gradient, np.vstack(rows), np.concatenate(free), x_bar, gamma

@@ -24,8 +24,8 @@ import casadi as ca
 
 from rotoropt.model._integrators import RK4, explicit_rk_step
 from rotoropt.model._model import Model
-from rotoropt.mpc._config import wrap_expr
-from rotoropt.physics._frames import rot_z, rotation_inertial_from_body
+from rotoropt.physics._frames import rot_z, rotation_inertial_from_body, wrap_angle
+from rotoropt.physics._rigid_body import N_BODY_STATES, PHI, PSI, ROTOR_SPEEDS, THETA, VELOCITY
 
 __all__ = [
     "FLOOR",
@@ -73,7 +73,7 @@ def lag_step(model, hover, dt: float, sym) -> ca.Function:
     """
     n = model.n_rotors
     tau = ca.DM(hover.lag.time_constant)
-    x, elapsed = sym.sym("x", 12), sym.sym("t")
+    x, elapsed = sym.sym("x", N_BODY_STATES), sym.sym("t")
     s_k, s_c, d = sym.sym("s_k", n), sym.sym("s_c", n), sym.sym("d", 6)
     rotor = s_c + (s_k - s_c) * ca.exp(-elapsed / tau)
     # The floor keeps the square root (and its derivative) finite for any QP iterate.
@@ -83,12 +83,14 @@ def lag_step(model, hover, dt: float, sym) -> ca.Function:
     # ds/dt, as in the LMPC. (d sqrt(1 + s)/dt would grow without bound as a rotor nears
     # zero speed and hand the MPC a yaw actuator no motor has.)
     omega_dot = ca.DM(hover.omega_hover / 2.0) * ca.jacobian(rotor, elapsed)
-    xdot = model.dynamics_accel(x, omega, omega_dot) + ca.DM(hover.inject[:12]) @ d
+    xdot = model.dynamics_accel(x, omega, omega_dot) + ca.DM(hover.inject[:N_BODY_STATES]) @ d
     f = ca.Function("nmpc_f", [ca.vertcat(x, elapsed), s_k, s_c, d], [ca.vertcat(xdot, 1)])
     body = explicit_rk_step(f, dt, RK4, substeps=LAG_SUBSTEPS)
-    full, command = sym.sym("x", 12 + n), sym.sym("s", n)
-    moved = body(ca.vertcat(full[:12], 0), full[12:], command, d)[:12]
-    settled = command + (full[12:] - command) * ca.exp(-dt / tau)
+    full, command = sym.sym("x", N_BODY_STATES + n), sym.sym("s", n)
+    moved = body(ca.vertcat(full[:N_BODY_STATES], 0), full[ROTOR_SPEEDS], command, d)[
+        :N_BODY_STATES
+    ]
+    settled = command + (full[ROTOR_SPEEDS] - command) * ca.exp(-dt / tau)
     return ca.Function(
         "nmpc_step", [full, command, d], [ca.vertcat(moved, settled)], ["x", "s", "d"], ["xf"]
     )
@@ -99,10 +101,10 @@ def state_error(x, ref):
     attitude, rates. ``ref`` = (position, NED velocity, roll, pitch, yaw, rates), then
     the rotor states with the actuator lag (their errors appended)."""
     rot = rot_z(ref[8])
-    velocity = rotation_inertial_from_body(x[6], x[7], x[8]) @ x[3:6]
+    velocity = rotation_inertial_from_body(x[PHI], x[THETA], x[PSI]) @ x[VELOCITY]
     error = [rot @ (x[0:3] - ref[0:3]), rot @ (velocity - ref[3:6]), x[6:12] - ref[6:12]]
-    if ref.numel() > 12:
-        error.append(x[12:] - ref[12:])
+    if ref.numel() > N_BODY_STATES:
+        error.append(x[ROTOR_SPEEDS] - ref[ROTOR_SPEEDS])
     return ca.vertcat(*error)
 
 
@@ -110,7 +112,7 @@ def soft_quantities(x, faces):
     """The soft-limited quantities (7,), as in :class:`LinearMpc`: the tilt faces
     ``faces`` (4, 2) on roll and pitch (:meth:`MpcConfig.tilt_faces`) and the inertial
     velocity in the heading frame."""
-    heading = rotation_inertial_from_body(x[6], x[7], 0) @ x[3:6]
+    heading = rotation_inertial_from_body(x[6], x[7], 0) @ x[VELOCITY]
     return ca.vertcat(ca.DM(faces) @ x[6:8], heading)
 
 
@@ -119,14 +121,14 @@ def reference_function(hover, horizon: int, n_rotors: int) -> ca.Function:
     (x0, x_ref, s_ref)`` for a :class:`~rotoropt.mpc._config.HoverModel` ``hover``, with
     positions relative to the vehicle and the yaw unwrapped near the measured one (the
     last three inputs: the rotor health, see :mod:`rotoropt.mpc._health`)."""
-    state, d = ca.SX.sym("state", 12), ca.SX.sym("d", 6)
+    state, d = ca.SX.sym("state", N_BODY_STATES), ca.SX.sym("d", 6)
     s_meas = ca.SX.sym("s_meas", n_rotors)
     flat = ca.SX.sym("rows", 11 * (horizon + 1))
     rows = ca.reshape(flat, 11, horizon + 1).T
     psi = state[8]
-    yaw = [psi + wrap_expr(rows[0, 9] - psi)]
+    yaw = [psi + wrap_angle(rows[0, 9] - psi)]
     for k in range(1, horizon + 1):
-        yaw.append(yaw[-1] + wrap_expr(rows[k, 9] - rows[k - 1, 9]))
+        yaw.append(yaw[-1] + wrap_angle(rows[k, 9] - rows[k - 1, 9]))
     velocity, accel = [], []
     for k in range(horizon + 1):
         rot = rot_z(yaw[k])
@@ -142,7 +144,7 @@ def reference_function(hover, horizon: int, n_rotors: int) -> ca.Function:
     )
     position = rows[:, 0:3] - ca.repmat(state[0:3].T, horizon + 1, 1)
     x_ref = ca.horzcat(position, rows[:, 3:6], attitude, ca.vertcat(*yaw), rates, rows[:, 10])
-    x0 = ca.vertcat(ca.DM.zeros(3, 1), state[3:12])
+    x0 = ca.vertcat(ca.DM.zeros(3, 1), state[3:N_BODY_STATES])
     if hover.lag is not None:
         x0, x_ref = ca.vertcat(x0, s_meas), ca.horzcat(x_ref, inputs)
     outputs = [x0, ca.vec(x_ref.T), ca.vec(inputs[:-1, :].T)]

@@ -58,6 +58,7 @@ from rotoropt.mpc._nmpc_model import (
 )
 from rotoropt.mpc._records import internals as mpc_internals
 from rotoropt.mpc._rti import ShootingQp
+from rotoropt.physics._rigid_body import N_BODY_STATES
 from rotoropt.vehicle._parts import Vehicle
 
 __all__ = ["NonlinearMpc"]
@@ -151,7 +152,7 @@ class NonlinearMpc:
         nx = self.n_states
         predictor = self.prediction_model = prediction_model(self.model, self._inflow_steps)
         sym = ca.SX if predictor.symbol is ca.SX else ca.MX
-        x, s, d = sym.sym("x", 12), sym.sym("s", n), sym.sym("d", 6)
+        x, s, d = sym.sym("x", N_BODY_STATES), sym.sym("s", n), sym.sym("d", 6)
         if hover.lag is None:
             omega = hover.omega_hover * ca.sqrt(ca.fmax(1 + s, FLOOR))
             xdot = predictor.dynamics(x, omega) + ca.DM(hover.inject) @ d
@@ -286,7 +287,7 @@ class NonlinearMpc:
         start = time.perf_counter()
         state = np.asarray(state, dtype=float)
         rows = self.preview.rows(t, np.asarray(reference_row, dtype=float))
-        self._estimate(state[:12])
+        self._estimate(state[:N_BODY_STATES])
         omega = self.solve(state, rows)
         self._times.append(time.perf_counter() - start)
         return omega
@@ -309,7 +310,9 @@ class NonlinearMpc:
         s_meas = measured_rotor_states(
             self.hover, state, self._applied, self.health.low, self.health.high
         )
-        x0, x_ref, s_ref = self._references(state[:12], s_meas, rows.ravel(), self.disturbance)
+        x0, x_ref, s_ref = self._references(
+            state[:N_BODY_STATES], s_meas, rows.ravel(), self.disturbance
+        )
         return np.concatenate([x0, self.disturbance, x_ref, s_ref])
 
     def solve(self, state: np.ndarray, rows: np.ndarray, *, iterations: int = 1) -> np.ndarray:

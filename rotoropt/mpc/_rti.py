@@ -36,6 +36,7 @@ from rotoropt._util.codegen import compiled_or_vm
 from rotoropt._util.fast_call import BufferedFunction
 from rotoropt.mpc._osqp_call import report, solver_output_to_log, update_failed
 from rotoropt.mpc._riccati import UnconstrainedStep, riccati_function
+from rotoropt.physics._rigid_body import ROTOR_SPEEDS
 
 __all__ = ["ShootingQp", "SqpStep"]
 # OSQP reads bounds at or beyond this value as infinite (OSQP_INFTY).
@@ -336,7 +337,7 @@ class ShootingQp:
         low[bound], high[bound] = -sigma, _INFINITY
         if self._voltage is not None:
             a_c, a_s, v_low, v_high = self._voltage
-            rotor = w[: n_xs - n_x].reshape(horizon, n_x)[:, 12:].ravel()
+            rotor = w[: n_xs - n_x].reshape(horizon, n_x)[:, ROTOR_SPEEDS].ravel()
             volts = np.tile(a_c, horizon) * s + np.tile(a_s, horizon) * rotor
             rows = slice(bound.stop, bound.stop + n * horizon)
             low[rows], high[rows] = v_low - volts, v_high - volts

@@ -40,6 +40,7 @@ import numpy as np
 from rotoropt._util.codegen import compile_function, compiler
 from rotoropt.analysis._allocation import hover_rotor_speeds
 from rotoropt.model._model import Model
+from rotoropt.physics._rigid_body import N_BODY_STATES
 from rotoropt.pid._gains import GAIN_NAMES, PidGains
 from rotoropt.pid._law import state_slices
 from rotoropt.sim._closed_loop import ClosedLoop
@@ -290,7 +291,7 @@ def build_objective(
         pc,
         wind,
         ca.DM.ones(n),
-        ca.DM.zeros(12 * loop.inner_per_outer),
+        ca.DM.zeros(N_BODY_STATES * loop.inner_per_outer),
         scale,
         w_max,
         w_hover,

@@ -18,6 +18,7 @@ import numpy as np
 from rotoropt.analysis._linearise import linearize
 from rotoropt.analysis._trim import trim
 from rotoropt.model._model import Model
+from rotoropt.physics._rigid_body import N_BODY_STATES
 from rotoropt.pid._gains import GAIN_NAMES, PidGains, gain_layout
 from rotoropt.pid._margins import hover_channels
 from rotoropt.pid._margins_input import input_sensitivity_function
@@ -189,5 +190,5 @@ def _motor_lag(model: Model, gains: np.ndarray) -> float:
     """Time constant (s) of the closed motor-speed loop at hover: ``tau / (1 + motor_p)``."""
     system = linearize(model, trim(model), inputs="voltage")
     n = model.n_rotors
-    tau = float(np.max(-1.0 / np.diag(system.A)[12 : 12 + n]))
+    tau = float(np.max(-1.0 / np.diag(system.A)[12 : N_BODY_STATES + n]))
     return tau / (1.0 + gains[GAIN_NAMES.index("motor_p")])
