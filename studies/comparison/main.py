@@ -19,10 +19,12 @@ from rotoropt.files import atomic_write_text, study_folder
 __all__ = ["add_arguments", "main", "run_study"]
 
 _SHORT_OUT = "comparison-short"
-_SAMPLES = {True: 50, False: 2}
-"""Monte-Carlo samples: --full flies 8 scenarios x 4 controllers x 2 turbulence levels x 50
-(about 20 min on 2 idle cores, 40 on this shared machine: docs/sweeps.md); the short
-setting 2 on the circle."""
+_SAMPLES = {True: 16, False: 2}
+"""Monte-Carlo samples: --full flies 8 scenarios x 4 controllers x 2 turbulence levels x 16
+(about 7 min on 2 idle cores, 25 min on the shared machine the published page came from;
+50 samples took 85 min there, docs/sweeps.md). Sixteen samples give the median well; their
+5-95 % band lies between the smallest two and the largest two values, so it is coarse.
+``--samples`` sets more. The short setting flies 2 on the circle."""
 _SHORT_MC = {"scenarios": ("circle",), "duration": 1.5}
 """The short setting's Monte-Carlo: the acceptance circle, flights cut to 1.5 s."""
 
