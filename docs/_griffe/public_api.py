@@ -8,11 +8,17 @@ module once and marks a member public exactly when the running module exports it
 in ``__all__``, or, without ``__all__``, a non-underscore name. Private modules
 (``_model``, ``_util``, ...) are never public, so the reference pages, rendered with the
 ``public`` filter, show the API a user imports and nothing else.
+
+The docstrings are numpydoc with Sphinx roles (``:class:`Model` ``); Markdown has no roles,
+so the extension turns each role into a code span (``Model``), the way a reader sees it in
+``help()``, and an RST simple table (rows between ``=====  =====`` borders) into a Markdown
+table.
 """
 
 from __future__ import annotations
 
 import importlib
+import re
 import types
 from typing import Any
 
@@ -38,8 +44,44 @@ def _exported(module: types.ModuleType) -> set[str]:
     }
 
 
+# :class:`~rotoropt.Model` -> `Model`; :func:`trim` -> `trim`; :attr:`Model.omega_max` stays whole.
+_ROLE = re.compile(r":(?:py:)?(?:class|func|meth|attr|data|mod|exc|obj|const):`(~?)([^`]+)`")
+
+
+def _role_to_code(match: re.Match) -> str:
+    target = match.group(2)
+    return f"`{target.rsplit('.', 1)[-1] if match.group(1) else target}`"
+
+
+_BORDER = re.compile(r"^\s*=+(?: +=+)+\s*$")
+
+
+def _rst_tables_to_markdown(text: str) -> str:
+    lines, out, i = text.split("\n"), [], 0
+    while i < len(lines):
+        if not _BORDER.match(lines[i]):
+            out.append(lines[i])
+            i += 1
+            continue
+        starts = [m.start() for m in re.finditer(r"=+", lines[i])]
+        end = next((j for j in range(i + 1, len(lines)) if _BORDER.match(lines[j])), len(lines))
+        bounds = list(zip(starts, [*starts[1:], None], strict=True))
+        rows = [
+            [line[a:b].strip() for a, b in bounds] for line in lines[i + 1 : end] if line.strip()
+        ]
+        out += ["| " + " | ".join([""] * len(starts)) + " |", "|" + "---|" * len(starts)]
+        out += ["| " + " | ".join(row) + " |" for row in rows]
+        i = end + 1
+    return "\n".join(out)
+
+
 class PublicApi(griffe.Extension):
     """Mark module members public as the imported module exports them."""
+
+    def on_instance(self, *, obj: griffe.Object, **kwargs: Any) -> None:
+        if obj.docstring is not None:
+            text = _ROLE.sub(_role_to_code, obj.docstring.value)
+            obj.docstring.value = _rst_tables_to_markdown(text)
 
     def on_package(self, *, pkg: griffe.Module, **kwargs: Any) -> None:
         self._mark(pkg)
