@@ -10,6 +10,8 @@ written in a block of another language (```text), never as ```python.
 from __future__ import annotations
 
 import re
+import textwrap
+import traceback
 import warnings
 from pathlib import Path
 
@@ -20,14 +22,18 @@ import rotoropt
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = Path(rotoropt.__file__).resolve().parent
 PAGES = sorted([ROOT / "README.md", *(ROOT / "docs").rglob("*.md")])
-# A fenced block opens with ```python on its own line and closes with the next ``` line.
-FENCE = re.compile(r"^```python[ \t]*\n(.*?)^```[ \t]*$", re.MULTILINE | re.DOTALL)
+# A fenced block opens with ```python (or ```py) on its own line, possibly indented inside a
+# list item, and closes with the next ``` line at the same indentation.
+FENCE = re.compile(r"^([ \t]*)```(?:python|py)[ \t]*\n(.*?)^\1```[ \t]*$", re.MULTILINE | re.DOTALL)
 
 
 def python_blocks(page: Path) -> list[tuple[int, str]]:
     """``(line number, source)`` of every ```python block of ``page``, in order."""
     text = page.read_text(encoding="utf-8")
-    return [(text.count("\n", 0, m.start()) + 1, m.group(1)) for m in FENCE.finditer(text)]
+    return [
+        (text.count("\n", 0, m.start()) + 1, textwrap.dedent(m.group(2)))
+        for m in FENCE.finditer(text)
+    ]
 
 
 PAGES_WITH_CODE = [page for page in PAGES if python_blocks(page)]
@@ -38,20 +44,67 @@ def test_block_extraction_finds_every_fence(tmp_path):
     page = tmp_path / "page.md"
     page.write_text(
         "text\n```python\na = 1\n```\n\n```text\nnot = code\n```\n```python\nb = a + 1\n```\n"
+        "- item\n\n  ```py\n  c = b\n  ```\n"
     )
-    assert python_blocks(page) == [(2, "a = 1\n"), (9, "b = a + 1\n")]
+    assert python_blocks(page) == [(2, "a = 1\n"), (9, "b = a + 1\n"), (14, "c = b\n")]
     # The README and the how-to pages must keep runnable examples.
     names = {page.relative_to(ROOT).as_posix() for page in PAGES_WITH_CODE}
     assert {"README.md", "docs/getting-started.md"} <= names
 
 
-def _from_rotoropt_or_example(message: warnings.WarningMessage, example_files: set[str]) -> bool:
-    category = type(message.message)
-    return (
-        category.__module__.split(".")[0] == "rotoropt"
-        or Path(message.filename).resolve().is_relative_to(PACKAGE)
-        or message.filename in example_files
+def _in_package(filename: str) -> bool:
+    return Path(filename).resolve().is_relative_to(PACKAGE)
+
+
+def run_blocks(blocks: list[tuple[int, str]], name: str) -> list[str]:
+    """Run ``blocks`` in order in one namespace; the warnings that fail a page, as lines.
+
+    A warning fails the page when rotoropt defines its category, when it points at the
+    example's own code or at rotoropt's, or when rotoropt's code was running when it was
+    raised (a warning with a careless ``stacklevel``, or one rotoropt provokes in a library
+    it calls): a reader running the example would see all of these.
+    """
+    namespace: dict = {"__name__": "__main__"}
+    example_files: set[str] = set()
+    bad: list[str] = []
+
+    def record(message, category, filename, lineno, file=None, line=None):
+        stack = traceback.extract_stack()[:-1]
+        if (
+            category.__module__.split(".")[0] == "rotoropt"
+            or filename in example_files
+            or _in_package(filename)
+            or any(_in_package(frame.filename) for frame in stack)
+        ):
+            bad.append(f"{filename}:{lineno}: {category.__name__}: {message}")
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        warnings.showwarning = record
+        for line, source in blocks:
+            filename = f"{name}:{line}"
+            example_files.add(filename)
+            exec(compile(source, filename, "exec"), namespace)  # noqa: S102
+    return bad
+
+
+def test_warnings_that_fail_a_page():
+    """A deprecated call in the example, or a warning raised inside rotoropt, fails the page;
+    a warning another library raises for its own reasons does not."""
+    deprecated = "import warnings\nwarnings.warn('old name', DeprecationWarning)\n"
+    assert run_blocks([(1, deprecated)], "page.md") == ["page.md:1:2: DeprecationWarning: old name"]
+    # linearising a heavier vehicle at the preset's hover: rotoropt's NonEquilibriumWarning
+    inside = (
+        "import rotoropt\n"
+        "heavy = rotoropt.load_vehicle('crazyflie').replace(mass=0.04)\n"
+        "rotoropt.linearize(heavy, rotoropt.trim('crazyflie'))\n"
     )
+    assert any("NonEquilibriumWarning" in w for w in run_blocks([(1, inside)], "page.md"))
+    elsewhere = (
+        "import warnings\n"
+        "warnings.warn_explicit('theirs', UserWarning, 'site-packages/other.py', 1)\n"
+    )
+    assert run_blocks([(1, elsewhere)], "page.md") == []
 
 
 @pytest.mark.parametrize(
@@ -63,18 +116,8 @@ def test_page_examples_run(page, tmp_path, monkeypatch):
     matplotlib.use("Agg")  # the figures go to files; no display on CI
     monkeypatch.setenv("MPLBACKEND", "Agg")
     monkeypatch.chdir(tmp_path)  # examples write flight.png, gains.toml, ... here
-    namespace: dict = {"__name__": "__main__"}
-    example_files: set[str] = set()
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        for line, source in python_blocks(page):
-            filename = f"{page.relative_to(ROOT).as_posix()}:{line}"
-            example_files.add(filename)
-            exec(compile(source, filename, "exec"), namespace)  # noqa: S102
+    bad = run_blocks(python_blocks(page), page.relative_to(ROOT).as_posix())
     import matplotlib.pyplot as plt
 
     plt.close("all")
-    bad = [w for w in caught if _from_rotoropt_or_example(w, example_files)]
-    assert not bad, "\n".join(
-        f"{w.filename}:{w.lineno}: {w.category.__name__}: {w.message}" for w in bad
-    )
+    assert not bad, "\n".join(bad)
