@@ -88,18 +88,24 @@ def run_blocks(blocks: list[tuple[int, str]], name: str) -> list[str]:
     return bad
 
 
-def test_warnings_that_fail_a_page():
+def test_warnings_that_fail_a_page(tmp_path):
     """A deprecated call in the example, or a warning raised inside rotoropt, fails the page;
     a warning another library raises for its own reasons does not."""
     deprecated = "import warnings\nwarnings.warn('old name', DeprecationWarning)\n"
     assert run_blocks([(1, deprecated)], "page.md") == ["page.md:1:2: DeprecationWarning: old name"]
-    # linearising a heavier vehicle at the preset's hover: rotoropt's NonEquilibriumWarning
-    inside = (
-        "import rotoropt\n"
-        "heavy = rotoropt.load_vehicle('crazyflie').replace(mass=0.04)\n"
-        "rotoropt.linearize(heavy, rotoropt.trim('crazyflie'))\n"
+    # a vehicle file with a 5-tonne quadrotor loads with rotoropt's ImplausibleVehicleWarning
+    vehicle = tmp_path / "heavy.toml"
+    vehicle.write_text(
+        'name = "heavy"\nmass = 5000.0\ninertia = [0.011, 0.011, 0.021]\n'
+        "[propeller]\nk_thrust = 1.1e-5\nk_torque = 1.6e-7\n"
+        "[motor]\nk_e = 0.0118\nresistance = 0.12\nrotor_inertia = 2.0e-5\nv_max = 16.8\n"
+        + "".join(
+            f'[[rotors]]\narm = 0.23\nangle = {a}\nspin = "{s}"\n'
+            for a, s in ((45, "ccw"), (135, "cw"), (225, "ccw"), (315, "cw"))
+        )
     )
-    assert any("NonEquilibriumWarning" in w for w in run_blocks([(1, inside)], "page.md"))
+    inside = f"import rotoropt\nrotoropt.load_vehicle({str(vehicle)!r})\n"
+    assert any("ImplausibleVehicleWarning" in w for w in run_blocks([(1, inside)], "page.md"))
     elsewhere = (
         "import warnings\n"
         "warnings.warn_explicit('theirs', UserWarning, 'site-packages/other.py', 1)\n"
