@@ -6,6 +6,7 @@ these checks need only the package, so they run with the test suite.
 
 from __future__ import annotations
 
+import importlib
 import re
 import types
 from pathlib import Path
@@ -48,3 +49,19 @@ def test_every_reference_page_is_in_the_nav():
     nav = (ROOT / "mkdocs.yml").read_text(encoding="utf-8")
     missing = [p for p in reference_targets().values() if f"reference/{p}" not in nav]
     assert not missing, f"reference pages missing from the mkdocs.yml nav: {missing}"
+
+
+def test_top_level_page_lists_every_core_name_where_it_is_defined():
+    """docs/reference/rotoropt.md links each top-level name to the page of its subpackage."""
+    text = (REFERENCE / "rotoropt.md").read_text(encoding="utf-8")
+    rows = dict(re.findall(r"^\| \[`(\w+)`\]\[(rotoropt\.[\w.]+)\]", text, re.MULTILINE))
+    core = {
+        name
+        for name in rotoropt.__all__
+        if name != "__version__" and not isinstance(getattr(rotoropt, name), types.ModuleType)
+    }
+    assert set(rows) == core
+    for name, target in rows.items():
+        package = target.rsplit(".", 1)[0]
+        assert target == f"{package}.{name}" and package in public_subpackages()
+        assert getattr(importlib.import_module(package), name) is getattr(rotoropt, name)
