@@ -42,6 +42,9 @@ extra_javascript:
 
 plugins:
   - search
+  # Link tooltips would show where an object is defined (a private module); no tooltips.
+  - autorefs:
+      link_titles: false
   - mkdocstrings:
       default_handler: python
       handlers:

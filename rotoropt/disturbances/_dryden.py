@@ -55,7 +55,7 @@ class Turbulence:
     """Dryden turbulence per MIL-F-8785C, in axes that follow the mean wind.
 
     The formulas, the PSD convention and the discretisation are in the module docstring of
-    :mod:`rotoropt.disturbances._dryden` and in ``docs/references-and-disturbances.md``.
+    ``rotoropt/disturbances/_dryden.py`` and in ``docs/references-and-disturbances.md``.
     ``sigma`` and ``length_scale`` are per turbulence axis: ``u`` along the horizontal mean
     wind, ``v`` lateral (right of it, seen from above), ``w`` down.
     """

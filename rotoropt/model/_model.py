@@ -93,7 +93,7 @@ class Model:
         The steady rotor speeds at ``v_max`` (rad/s): the one definition of the rotor speed
         limit (:attr:`omega_max` at the nominal parameters).
     ``inflow(x[12], omega[n], wind[3]) -> (induced[n], hover_induced[n], axial[n])``
-        Per rotor ``v_i``, ``v_h``, ``v_perp`` (m/s, :mod:`rotoropt.physics._inflow`); 0 without it.
+        Per rotor ``v_i``, ``v_h``, ``v_perp`` (m/s, ``docs/model.md`` section 5a); 0 without it.
     """
 
     def __init__(

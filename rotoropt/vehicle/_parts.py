@@ -28,7 +28,7 @@ class Propeller:
     """Propeller coefficients: ``T = k_thrust Omega^2``; ``Q = k_torque Omega^2`` in hover.
 
     With a ``diameter``, a quadratic propeller's torque outside hover follows momentum theory
-    (:mod:`rotoropt.physics._inflow`); without one it stays ``k_torque Omega^2`` everywhere.
+    (``docs/model.md``, section 5a); without one it stays ``k_torque Omega^2`` everywhere.
     """
 
     k_thrust: float
