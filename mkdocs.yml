@@ -13,7 +13,7 @@ theme:
 
 # The build must not depend on what studies and benchmarks leave next to their pages.
 exclude_docs: |
-  _griffe/
+  _mkdocs/
   *.json
 
 validation:
@@ -24,7 +24,14 @@ validation:
     not_found: warn
     anchors: warn
 
+# A list may follow a paragraph line directly and nest by two spaces, as on GitHub, where
+# the same pages are read.
+hooks:
+  - docs/_mkdocs/markdown_lists.py
+
 markdown_extensions:
+  - mdx_truly_sane_lists:
+      nested_indent: 2
   - admonition
   - attr_list
   - tables
@@ -52,10 +59,10 @@ plugins:
           paths: [.]
           options:
             docstring_style: numpy
-            # Only the public API: what each public module exports (docs/_griffe/public_api.py),
+            # Only the public API: what each public module exports (docs/_mkdocs/public_api.py),
             # never a private module or an underscore name.
             extensions:
-              - docs/_griffe/public_api.py:PublicApi
+              - docs/_mkdocs/public_api.py:PublicApi
             filters: public
             show_submodules: false
             show_root_heading: false

@@ -1,6 +1,8 @@
 // MathJax 3 set-up for pymdownx.arithmatex (generic mode): \( \) inline, \[ \] display.
 window.MathJax = {
+  loader: { load: ["[tex]/boldsymbol"] }, // bold vectors: \boldsymbol\omega
   tex: {
+    packages: { "[+]": ["boldsymbol"] },
     inlineMath: [["\\(", "\\)"]],
     displayMath: [["\\[", "\\]"]],
     processEscapes: true,
