@@ -16,21 +16,28 @@ _FENCE = re.compile(r"^\s*(```|~~~)")
 
 
 def blank_line_before_lists(markdown: str) -> str:
-    """``markdown`` with a blank line between a paragraph line and a list that follows it."""
+    """``markdown`` with a blank line between a paragraph line and a list item that follows
+    it: before a list, and before an item that follows a second paragraph (or a table) of
+    the item above, which Python-Markdown would otherwise read as more of that paragraph."""
     out: list[str] = []
-    fenced = in_list = False
+    fenced = in_list = item_has_blocks = False
     for line in markdown.split("\n"):
+        previous = out[-1] if out else ""
         if _FENCE.match(line):
             fenced = not fenced
             in_list = in_list and line.startswith((" ", "\t"))  # a fence at the margin ends it
-        elif not fenced and _ITEM.match(line):
-            if not in_list and out and out[-1].strip():
+        elif fenced:
+            pass
+        elif _ITEM.match(line):
+            if previous.strip() and (not in_list or item_has_blocks):
                 out.append("")
-            in_list = True
-        elif not fenced and line.strip() and not line.startswith((" ", "\t")):
+            in_list, item_has_blocks = True, False
+        elif not line.strip():
+            item_has_blocks = in_list
+        elif not line.startswith((" ", "\t")):
             # Text at the margin: a lazy continuation of the item above, or, after a blank
             # line, the end of the list.
-            in_list = in_list and bool(out and out[-1].strip())
+            in_list = in_list and bool(previous.strip())
         out.append(line)
     return "\n".join(out)
 
