@@ -65,3 +65,21 @@ def test_top_level_page_lists_every_core_name_where_it_is_defined():
         package = target.rsplit(".", 1)[0]
         assert target == f"{package}.{name}" and package in public_subpackages()
         assert getattr(importlib.import_module(package), name) is getattr(rotoropt, name)
+
+
+def test_nav_lists_every_page_and_only_pages_that_exist():
+    """mkdocs --strict refuses a page missing from the nav and a nav entry without a page;
+    a page a study or a helper adds (docs/sweeps.md, ...) needs its nav entry."""
+    docs = ROOT / "docs"
+    nav = set(
+        re.findall(
+            r"^\s+- (?:[^:\n]+: )?([\w./-]+\.md)\s*$", (ROOT / "mkdocs.yml").read_text(), re.M
+        )
+    )
+    pages = {
+        p.relative_to(docs).as_posix()
+        for p in docs.rglob("*.md")
+        if not p.relative_to(docs).as_posix().startswith("_")
+    }
+    assert pages - nav == set(), "pages missing from the mkdocs.yml nav"
+    assert nav - pages == set(), "nav entries without a page"
