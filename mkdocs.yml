@@ -94,6 +94,8 @@ nav:
       - reference/index.md
       - rotoropt: reference/rotoropt.md
       - rotoropt.errors: reference/errors.md
+      - rotoropt.codegen: reference/codegen.md
+      - rotoropt.files: reference/files.md
       - rotoropt.physics: reference/physics.md
       - rotoropt.vehicle: reference/vehicle.md
       - rotoropt.model: reference/model.md
@@ -107,6 +109,7 @@ nav:
       - rotoropt.export: reference/export.md
       - rotoropt.plotting: reference/plotting.md
   - Explanation:
+      - Architecture: architecture.md
       - The model: model.md
       - Conventions: conventions.md
       - Errata of the seed article: errata.md
