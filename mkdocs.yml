@@ -89,6 +89,8 @@ nav:
       - Tune the PID: how-to/tune-the-pid.md
       - Write your own controller: how-to/own-controller.md
       - Fly many flights at once: how-to/batch-flights.md
+      - Monte-Carlo sweeps: sweeps.md
+      - Identify a vehicle from flight logs: identification.md
       - Export C code: c-export.md
   - Reference:
       - reference/index.md
@@ -106,6 +108,7 @@ nav:
       - rotoropt.mpc: reference/mpc.md
       - rotoropt.sim: reference/sim.md
       - rotoropt.tuning: reference/tuning.md
+      - rotoropt.identification: reference/identification.md
       - rotoropt.export: reference/export.md
       - rotoropt.plotting: reference/plotting.md
   - Explanation:
