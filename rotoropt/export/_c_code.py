@@ -21,12 +21,11 @@ from rotoropt._util.output import output_directory, replace_into
 from rotoropt.errors import ExportError
 from rotoropt.export._files import header_comment, main_c, makefile, readme
 from rotoropt.export._functions import (
-    FunctionSignature,
-    Port,
     closed_loop_functions,
     controller_functions,
     dynamics_functions,
 )
+from rotoropt.export._ports import FunctionSignature, Port
 from rotoropt.model._integrators import as_tableau
 from rotoropt.model._model import Model
 from rotoropt.pid._gains import PidGains, default_gains

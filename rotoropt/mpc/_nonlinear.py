@@ -310,9 +310,8 @@ class NonlinearMpc:
         s_meas = measured_rotor_states(
             self.hover, state, self._applied, self.health.low, self.health.high
         )
-        x0, x_ref, s_ref = self._references(
-            state[:N_BODY_STATES], s_meas, rows.ravel(), self.disturbance
-        )
+        body = state[:N_BODY_STATES]
+        x0, x_ref, s_ref = self._references(body, s_meas, rows.ravel(), self.disturbance)
         return np.concatenate([x0, self.disturbance, x_ref, s_ref])
 
     def solve(self, state: np.ndarray, rows: np.ndarray, *, iterations: int = 1) -> np.ndarray:

@@ -32,7 +32,7 @@ from rotoropt.physics._rigid_body import RATES
 from rotoropt.pid._feedforward import attitude_for_acceleration as _attitude_for_acceleration
 from rotoropt.pid._gains import GAIN_NAMES
 from rotoropt.pid._mixer import prioritised_allocation
-from rotoropt.references._curves import (
+from rotoropt.references._row import (
     REF_ACCELERATION,
     REF_POSITION,
     REF_VELOCITY,

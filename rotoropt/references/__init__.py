@@ -8,12 +8,6 @@ of a reference row (:data:`REFERENCE_FIELDS`; by name :data:`REF_POSITION`,
 See ``docs/references-and-disturbances.md``.
 """
 
-from rotoropt.references._curves import REF_ACCELERATION as REF_ACCELERATION
-from rotoropt.references._curves import REF_POSITION as REF_POSITION
-from rotoropt.references._curves import REF_VELOCITY as REF_VELOCITY
-from rotoropt.references._curves import REF_YAW as REF_YAW
-from rotoropt.references._curves import REF_YAW_RATE as REF_YAW_RATE
-from rotoropt.references._curves import REFERENCE_FIELDS as REFERENCE_FIELDS
 from rotoropt.references._curves import Curve as Curve
 from rotoropt.references._curves import Hold as Hold
 from rotoropt.references._curves import ReferenceSamples as ReferenceSamples
@@ -31,3 +25,9 @@ from rotoropt.references._demand import feasible_time_scale as feasible_time_sca
 from rotoropt.references._demand import reference_demand as reference_demand
 from rotoropt.references._min_snap import MinSnap as MinSnap
 from rotoropt.references._min_snap import min_snap as min_snap
+from rotoropt.references._row import REF_ACCELERATION as REF_ACCELERATION
+from rotoropt.references._row import REF_POSITION as REF_POSITION
+from rotoropt.references._row import REF_VELOCITY as REF_VELOCITY
+from rotoropt.references._row import REF_YAW as REF_YAW
+from rotoropt.references._row import REF_YAW_RATE as REF_YAW_RATE
+from rotoropt.references._row import REFERENCE_FIELDS as REFERENCE_FIELDS

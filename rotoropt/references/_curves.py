@@ -26,12 +26,6 @@ from rotoropt._util.checks import times as _times
 from rotoropt.physics._frames import wrap_angle
 
 __all__ = [
-    "REFERENCE_FIELDS",
-    "REF_ACCELERATION",
-    "REF_POSITION",
-    "REF_VELOCITY",
-    "REF_YAW",
-    "REF_YAW_RATE",
     "Curve",
     "Hold",
     "ReferenceSamples",
@@ -44,20 +38,6 @@ __all__ = [
     "step",
     "waypoints",
 ]
-
-REFERENCE_FIELDS = ("x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az", "yaw", "yaw_rate")
-"""Column names of :meth:`ReferenceSamples.as_array` (NED, SI units)."""
-# The columns of a reference row by name, so that code says row[REF_YAW], not row[9].
-REF_POSITION = slice(0, 3)
-"""Position (m, NED)."""
-REF_VELOCITY = slice(3, 6)
-"""Velocity (m/s, NED)."""
-REF_ACCELERATION = slice(6, 9)
-"""Acceleration (m/s^2, NED)."""
-REF_YAW = 9
-"""Yaw (rad)."""
-REF_YAW_RATE = 10
-"""Yaw rate (rad/s)."""
 
 # Seconds between the points of a step sequence when `waypoints` gets no times.
 _DEFAULT_DWELL = 5.0

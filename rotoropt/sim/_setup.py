@@ -42,7 +42,7 @@ from rotoropt.physics._rigid_body import (
 )
 from rotoropt.pid._gains import PidGains, default_gains
 from rotoropt.pid._law import state_slices
-from rotoropt.references._curves import REF_ACCELERATION, REF_POSITION, REF_YAW
+from rotoropt.references._row import REF_ACCELERATION, REF_POSITION, REF_YAW
 from rotoropt.sim._closed_loop import ClosedLoop
 from rotoropt.sim._results import FlightResult
 from rotoropt.vehicle._parts import Vehicle
