@@ -5,6 +5,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import rotoropt
 from rotoropt.cli import build_parser
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "studies"))
@@ -19,9 +20,9 @@ def test_scenarios_cover_the_issue():
     wanted = {"step", "circle", "fast_circle", "figure_eight", "gust", "mass_error"}
     assert wanted | {"rotor_failure"} <= names
     circle = next(s for s in scenarios(full=True) if s.name == "circle")
-    # The acceptance circle: no aerodynamic effect at all.
-    assert circle.vehicle.aero.rotor_drag == 0.0 and circle.vehicle.aero.drag == (0, 0, 0)
-    assert circle.vehicle.name == "crazyflie"
+    # The acceptance circle: the preset as shipped, its rotor drag included.
+    assert circle.vehicle == rotoropt.load_vehicle("crazyflie")
+    assert circle.vehicle.aero.rotor_drag > 0.0
     short = [s.name for s in scenarios(full=False)]
     assert "circle" in short and len(short) < len(names)
 

@@ -156,8 +156,9 @@ def _findings(scenarios: list[Scenario], runs: dict) -> list[str]:
     circle = [s for s in scenarios if s.name == "circle"]
     if circle:
         lines.append(
-            "**Acceptance (Crazyflie circle, r = 1 m, 0.2 Hz, no aerodynamic effects; "
-            "bound 1 cm RMSE; rotorpy's geometric controller: about 5 cm):**"
+            "**Acceptance (Crazyflie circle, r = 1 m, 0.2 Hz, the preset as shipped with its "
+            "rotor drag; bound 1 cm RMSE; rotorpy's geometric controller: 16 mm on the same "
+            "circle with drag on, issue #13):**"
         )
         lines.append("")
         for spec in CONTROLLERS:
@@ -234,10 +235,13 @@ def markdown(
         else:
             lines.append(f"  - {preset}: {source.origin}: {source.detail}")
     lines += [
-        "- **linear MPC**: `rotoropt.LinearMpc` defaults (condensed OSQP QP, N = 20 at 50 Hz, "
+        "- **linear MPC**: `rotoropt.LinearMpc` defaults (condensed QP about hover, N = 20 "
+        "at 50 Hz, the unconstrained answer when it meets every row and OSQP otherwise, "
         "offset-free disturbance estimate, soft 35 deg tilt limit).",
         "- **nonlinear MPC (RTI)**: `rotoropt.NonlinearMpc` defaults (multiple shooting on "
-        "the full model, one Gauss-Newton SQP step per control step, N = 20 at 50 Hz).",
+        "the full model with the closed-form inflow, one Gauss-Newton SQP step per control "
+        "step, its exact Riccati answer when no row is active and OSQP otherwise, N = 20 at "
+        "50 Hz).",
         "",
         "Columns: RMSE and max error of the 3-D position over the whole flight; steady "
         "RMSE from the time given per scenario; settling time into the 2 % band (steps "

@@ -1,10 +1,9 @@
 """The flights of the comparison: vehicle, reference, disturbances and duration.
 
 Every scenario starts in hover at the reference's start point (``fly``'s default),
-with motor dynamics and 1 kHz physics (Heun). The Crazyflie keeps its preset rotor
-drag (rotorpy's ``k_d``) except on the acceptance circle, which is flown without
-any aerodynamic effect (``vehicle.replace(aero=Aero())``), as the rotorpy figure it
-is compared with.
+with motor dynamics and 1 kHz physics (Heun). Every vehicle is its preset as shipped,
+aerodynamics included: the Crazyflie keeps its rotor drag (rotorpy's ``k_d``) on the
+acceptance circle too, as users fly it.
 """
 
 from __future__ import annotations
@@ -50,9 +49,8 @@ class Scenario:
         return self.vehicle.name
 
 
-def _crazyflie(aero: bool = True) -> rotoropt.Vehicle:
-    vehicle = rotoropt.load_vehicle("crazyflie")
-    return vehicle if aero else vehicle.replace(aero=rotoropt.vehicle.Aero())
+def _crazyflie() -> rotoropt.Vehicle:
+    return rotoropt.load_vehicle("crazyflie")
 
 
 def scenarios(*, full: bool = False) -> list[Scenario]:
@@ -61,7 +59,7 @@ def scenarios(*, full: bool = False) -> list[Scenario]:
     The short setting keeps the step, the acceptance circle and the rotor failure,
     with shorter flights, so that it runs in well under a minute.
     """
-    cf, cf_calm = _crazyflie(), _crazyflie(aero=False)
+    cf = _crazyflie()
     hexa = rotoropt.load_vehicle("hexacopter")
     center = (0.0, 0.0, -1.0)
     gust = rotoropt.disturbances.Gust((5.0, 0.0, 0.0), start=1.0, duration=2.0)
@@ -87,13 +85,13 @@ def scenarios(*, full: bool = False) -> list[Scenario]:
         ),
         Scenario(
             "circle",
-            "circle r = 1 m at 0.2 Hz (Crazyflie, no aerodynamic effects)",
-            cf_calm,
+            "circle r = 1 m at 0.2 Hz (Crazyflie as shipped, rotor drag)",
+            cf,
             rotoropt.references.circle(1.0, 5.0, center=center),
             15.0 if full else 7.0,
             steady_after=5.0,
-            note="the acceptance case; the rate ramps in over the first period (5 s); "
-            "drag off with `vehicle.replace(aero=rotoropt.vehicle.Aero())`",
+            note="the acceptance case, the preset as shipped (rotor drag on); the rate ramps "
+            "in over the first period (5 s)",
         ),
         Scenario(
             "fast_circle",
