@@ -79,7 +79,10 @@ def mc_figure(scenario, dataset, keys, path: Path) -> Figure:
                         color="r",
                         rotation=90,
                     )
-        ax.set_xticks(range(len(controllers)), [_LABELS[k].split(" (")[0] for k in controllers])
+        # The whole label, on two lines: "PID" alone would name two controllers.
+        ax.set_xticks(
+            range(len(controllers)), [_LABELS[k].replace(" (", "\n(") for k in controllers]
+        )
         ax.tick_params(axis="x", labelsize=7, rotation=20)
         ax.set_title(title, fontsize=9)
         if metric in ("rmse", "max_error"):
