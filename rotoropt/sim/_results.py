@@ -162,14 +162,14 @@ class FlightResult:
         )
 
     def plot(self, path: str | Path | None = None):
-        """Deprecated: use :func:`rotoropt.plotting.plot_flight` (``plot_flight(result, path)``)."""
+        """Deprecated: use :func:`rotoropt.plotting.plot_flight` (``plot_flight(result, path=p)``)."""
         import warnings
 
         from rotoropt.plotting._flight import plot_flight
 
         warnings.warn(
             "FlightResult.plot is deprecated and will be removed in the next release; "
-            "use rotoropt.plotting.plot_flight(result, path)",
+            "use rotoropt.plotting.plot_flight(result, path=p)",
             DeprecationWarning,
             stacklevel=2,
         )
