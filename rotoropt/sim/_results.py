@@ -162,7 +162,7 @@ class FlightResult:
         )
 
     def plot(self, path: str | Path | None = None):
-        """Deprecated: use :func:`rotoropt.plotting.plot_flight` (``plot_flight(result, path=p)``)."""
+        """Deprecated: use :func:`rotoropt.plotting.plot_flight` (``plot_flight(r, path=p)``)."""
         import warnings
 
         from rotoropt.plotting._flight import plot_flight
