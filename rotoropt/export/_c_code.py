@@ -129,28 +129,11 @@ def export_c(
         ``force``, gains given for ``dynamics``, or a blade-element vehicle (its
         rootfinder cannot be generated as C).
     """
-    if what not in EXPORT_KINDS:
-        raise ExportError(f"what = {what!r}: choose one of {', '.join(EXPORT_KINDS)}")
-    if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
-        raise ExportError(f"dt = {dt!r}: the physics step must be a positive time in seconds")
-    if gains is not None and what == "dynamics":
-        raise ExportError("gains apply to the closed-loop and controller exports, not dynamics")
+    _check_arguments(what, dt, gains)
     out_dir = Path(out_dir)
     _check_directory(out_dir, force)
-    model = resolve_model(vehicle)
-    if model.symbol is not ca.SX:
-        raise ExportError(
-            f"{model.vehicle.name} uses blade-element rotors, whose inflow rootfinder CasADi "
-            "cannot generate as C; export a vehicle with quadratic propellers"
-        )
-    if what == "dynamics":
-        items = dynamics_functions(model, motors, dt, as_tableau(integrator or "rk4"))
-    else:
-        pid = _resolve_gains(model, gains, dt)
-        if what == "closed-loop":
-            items = closed_loop_functions(model, pid, motors, dt, as_tableau(integrator or "heun"))
-        else:
-            items = controller_functions(model, pid, motors, dt)
+    model = _exportable_model(vehicle)
+    items = _export_functions(model, what, gains, motors, dt, integrator)
     functions = tuple(item[0] for item in items)
     signatures = tuple(item[1] for item in items)
     examples = tuple(tuple(np.asarray(a, dtype=float).ravel() for a in item[2]) for item in items)
@@ -163,6 +146,50 @@ def export_c(
         "Makefile": makefile(stem),
         "README.txt": readme(title, stem, signatures, command),
     }
+    files = _write_export(out_dir, stem, title, functions, signatures, texts)
+    return ExportResult(
+        directory=out_dir,
+        what=what,
+        vehicle=model.vehicle.name,
+        files=files,
+        signatures=signatures,
+        functions=functions,
+        example_inputs=examples,
+        build_command=command,
+    )
+
+
+def _check_arguments(what: str, dt, gains) -> None:
+    if what not in EXPORT_KINDS:
+        raise ExportError(f"what = {what!r}: choose one of {', '.join(EXPORT_KINDS)}")
+    if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
+        raise ExportError(f"dt = {dt!r}: the physics step must be a positive time in seconds")
+    if gains is not None and what == "dynamics":
+        raise ExportError("gains apply to the closed-loop and controller exports, not dynamics")
+
+
+def _exportable_model(vehicle) -> Model:
+    model = resolve_model(vehicle)
+    if model.symbol is not ca.SX:
+        raise ExportError(
+            f"{model.vehicle.name} uses blade-element rotors, whose inflow rootfinder CasADi "
+            "cannot generate as C; export a vehicle with quadratic propellers"
+        )
+    return model
+
+
+def _export_functions(model: Model, what: str, gains, motors: bool, dt: float, integrator):
+    """The (Function, FunctionSignature, example inputs) triples of one export kind."""
+    if what == "dynamics":
+        return dynamics_functions(model, motors, dt, as_tableau(integrator or "rk4"))
+    pid = _resolve_gains(model, gains, dt)
+    if what == "closed-loop":
+        return closed_loop_functions(model, pid, motors, dt, as_tableau(integrator or "heun"))
+    return controller_functions(model, pid, motors, dt)
+
+
+def _write_export(out_dir: Path, stem: str, title: str, functions, signatures, texts):
+    """Generate the C source and header and write them with ``texts`` into ``out_dir``."""
 
     def build(staging: Path) -> list[str]:
         generator = ca.CodeGenerator(f"{stem}.c", {"with_header": True})
@@ -176,14 +203,4 @@ def export_c(
         return [f"{stem}.c", f"{stem}.h", *texts]
 
     # Built in a staging folder and moved in at the end: a failure leaves out_dir as it was.
-    files = replace_into(out_dir, build)
-    return ExportResult(
-        directory=out_dir,
-        what=what,
-        vehicle=model.vehicle.name,
-        files=files,
-        signatures=signatures,
-        functions=functions,
-        example_inputs=examples,
-        build_command=command,
-    )
+    return replace_into(out_dir, build)

@@ -15,18 +15,12 @@ import casadi as ca
 import numpy as np
 
 from rotoropt._util.memo import derived
-from rotoropt.model._loads import body_derivative, rotor_terms
+from rotoropt.model._functions import build_functions
+from rotoropt.model._loads import rotor_terms
 from rotoropt.model._parameters import ModelParameters, ParameterLayout, parameter_layout
 from rotoropt.physics._inflow import NEWTON_STEPS
-from rotoropt.physics._motor import (
-    motor_current,
-    motor_speed_derivative,
-    steady_state_speed,
-    voltage_for_speed,
-)
 from rotoropt.physics._propeller import bemt_rotor
-from rotoropt.physics._rigid_body import N_BODY_STATES, ROTOR_SPEEDS, STATE_NAMES, STATE_UNITS
-from rotoropt.physics._rotor_geometry import allocation_matrix, rotor_position
+from rotoropt.physics._rigid_body import STATE_NAMES, STATE_UNITS
 from rotoropt.vehicle._parts import Vehicle
 
 __all__ = ["Model"]
@@ -36,9 +30,6 @@ T = TypeVar("T")
 # Reference speed for the static coefficients of blade-element rotors; at zero inflow
 # their thrust scales exactly with Omega^2, so any positive speed gives the same ratio.
 _BEMT_REFERENCE_SPEED = 1000.0
-
-
-_MOTOR_STEADY_FIELDS = ("v_max", "k_e", "k_tau", "resistance", "k_df", "k_torque")
 
 
 class Model:
@@ -129,7 +120,7 @@ class Model:
         self.symbol = ca.MX if self._bemt else ca.SX
         k_thrust, k_torque = self._static_coefficients()
         self.parameters: ParameterLayout = parameter_layout(vehicle, k_thrust, k_torque)
-        self._build()
+        build_functions(self)
 
     # ------------------------------------------------------------------ names
     @property
@@ -232,141 +223,6 @@ class Model:
         Works on any CasADi symbol type; used to build every Function of this model.
         """
         return rotor_terms(self, state, speed, wind, params)[:4]
-
-    def _build(self) -> None:
-        sym, n = self.symbol, self.n_rotors
-        x = sym.sym("x", N_BODY_STATES)
-        xm = sym.sym("x", N_BODY_STATES + n)
-        omega = sym.sym("omega", n)
-        volts = sym.sym("v", n)
-        wind = sym.sym("wind", 3)
-        load = sym.sym("torque", n)
-        p = sym.sym("p", len(self.parameters.names))
-        params = self.parameters.unpack(p)
-
-        force, moment, thrust, torque, *flow = rotor_terms(self, x, omega, wind, params)
-        xdot = body_derivative(self, x, omega, force, moment, params)
-        accel = sym.sym("omega_dot", n)
-        xdot_accel = body_derivative(self, x, omega, force, moment, params, accel)
-        self.wrench_param = ca.Function(
-            "wrench_param",
-            [x, omega, wind, p],
-            [force, moment, thrust, torque],
-            ["x", "omega", "wind", "p"],
-            ["force", "moment", "thrust", "torque"],
-        )
-        self.dynamics_param = ca.Function(
-            "dynamics_param", [x, omega, wind, p], [xdot], ["x", "omega", "wind", "p"], ["xdot"]
-        )
-
-        self._dynamics_accel_param = ca.Function(
-            "dynamics_accel_param",
-            [x, omega, accel, wind, p],
-            [xdot_accel],
-            ["x", "omega", "omega_dot", "wind", "p"],
-            ["xdot"],
-        )
-
-        speeds = xm[ROTOR_SPEEDS]
-        m_force, m_moment, _, m_torque = self.rotor_loads(xm[:N_BODY_STATES], speeds, wind, params)
-        speed_dot = motor_speed_derivative(
-            volts,
-            speeds,
-            m_torque,
-            params.k_e,
-            params.k_tau,
-            params.resistance,
-            params.k_df,
-            params.rotor_inertia,
-        )
-        # The motors' own acceleration enters the body's reaction: one motor equation.
-        body_dot = body_derivative(
-            self, xm[:N_BODY_STATES], speeds, m_force, m_moment, params, speed_dot
-        )
-        self.dynamics_motors_param = ca.Function(
-            "dynamics_motors_param",
-            [xm, volts, wind, p],
-            [ca.vertcat(body_dot, speed_dot)],
-            ["x", "v", "wind", "p"],
-            ["xdot"],
-        )
-        current = motor_current(volts, speeds, params.k_e, params.resistance)
-        self.electrical_param = ca.Function(
-            "electrical_param",
-            [xm, volts, p],
-            [current, ca.dot(volts, current)],
-            ["x", "v", "p"],
-            ["current", "power"],
-        )
-        self.hold_voltage_param = ca.Function(
-            "hold_voltage_param",
-            [omega, load, p],
-            [
-                voltage_for_speed(
-                    omega, load, params.k_e, params.k_tau, params.resistance, params.k_df
-                )
-            ],
-            ["omega", "torque", "p"],
-            ["v"],
-        )
-        positions = [
-            rotor_position(params.arm[i], params.angle[i], params.height[i]) for i in range(n)
-        ]
-        self.allocation_param = ca.Function(
-            "allocation_param",
-            [p],
-            [
-                allocation_matrix(
-                    positions,
-                    [params.k_thrust[i] for i in range(n)],
-                    [params.k_torque[i] for i in range(n)],
-                    self.spin,
-                )
-            ],
-            ["p"],
-            ["A"],
-        )
-        self._positions_fun = ca.Function("positions", [p], [ca.horzcat(*positions)])
-        self.omega_max_param = ca.Function(
-            "omega_max_param",
-            [p],
-            [steady_state_speed(*(getattr(params, f) for f in _MOTOR_STEADY_FIELDS))],
-            ["p"],
-            ["omega_max"],
-        )
-
-        self._build_nominal(p, x, xm, omega, volts, wind, load, accel, flow)
-
-    def _build_nominal(self, p, x, xm, omega, volts, wind, load, accel, flow) -> None:
-        """The nominal forms of the parametric Functions, without ``p`` (and without
-        ``wind`` where the name has no ``_wind``): the parameter vector enters as a
-        constant, so SX folds it away."""
-        p0, calm = ca.DM(self.parameters.values), ca.DM.zeros(3, 1)
-        forms = (  # name, parametric Function, its arguments, input names
-            ("dynamics_wind", self.dynamics_param, (x, omega, wind), (x, omega, wind, p0)),
-            ("dynamics", self.dynamics_param, (x, omega), (x, omega, calm, p0)),
-            ("dynamics_accel", self._dynamics_accel_param, (x, omega, accel),
-             (x, omega, accel, calm, p0)),
-            ("dynamics_motors_wind", self.dynamics_motors_param, (xm, volts, wind),
-             (xm, volts, wind, p0)),
-            ("dynamics_motors", self.dynamics_motors_param, (xm, volts), (xm, volts, calm, p0)),
-            ("wrench", self.wrench_param, (x, omega, wind), (x, omega, wind, p0)),
-            ("electrical", self.electrical_param, (xm, volts), (xm, volts, p0)),
-            ("hold_voltage", self.hold_voltage_param, (omega, load), (omega, load, p0)),
-        )  # fmt: skip
-        for name, parametric, inputs, arguments in forms:
-            outputs = parametric(*arguments)
-            outputs = list(outputs) if isinstance(outputs, tuple) else [outputs]
-            names_in = parametric.name_in()[: len(inputs)]
-            function = ca.Function(name, list(inputs), outputs, names_in, parametric.name_out())
-            setattr(self, name, function)
-        self.inflow = ca.Function(
-            "inflow",
-            [x, omega, wind],
-            [ca.substitute(f, p, self.symbol(p0)) for f in flow],
-            ["x", "omega", "wind"],
-            ["induced", "hover_induced", "axial"],
-        )
 
     def __repr__(self) -> str:
         kind = "blade-element" if self._bemt else "quadratic"
