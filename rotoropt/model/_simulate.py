@@ -190,28 +190,12 @@ def simulate(
         raise ValueError(f"duration = {duration!r}: must be a positive time in seconds")
     if not (dt > 0 and math.isfinite(dt)):
         raise ValueError(f"dt = {dt!r}: the step must be a positive time in seconds")
-    n = model.n_rotors
-    nx = N_BODY_STATES + n if motors else N_BODY_STATES
-    x0 = np.asarray(x0, dtype=float).ravel()
-    if x0.shape != (nx,):
-        raise ValueError(
-            f"x0 has shape {x0.shape}; expected ({nx},) "
-            f"({'12 + n rotor speeds' if motors else '12 rigid-body states'})"
-        )
-    check_attitude(x0[THETA], what="the initial state")
+    x0 = _initial_state(model, x0, motors)
     steps = max(1, int(round(duration / dt)))
     time = np.arange(steps + 1) * dt
-    if callable(inputs):
-        u = np.array([np.asarray(inputs(t), dtype=float).ravel() for t in time])
-    else:
-        u = np.tile(np.asarray(inputs, dtype=float).ravel(), (steps + 1, 1))
-    if u.shape != (steps + 1, n):
-        raise ValueError(f"inputs give {u.shape[1:]} values per step; expected {n} (one per rotor)")
-    u = np.clip(u, 0.0, model.v_max) if motors else np.maximum(u, 0.0)
-
+    u = _input_samples(model, inputs, time, motors)
     f = model.dynamics_motors_wind if motors else model.dynamics_wind
-    step = explicit_rk_step(f, dt, method)
-    run = step.mapaccum("run", steps)
+    run = explicit_rk_step(f, dt, method).mapaccum("run", steps)
     wind_col = np.asarray(wind, dtype=float).reshape(3, 1)
     try:
         trajectory = evaluate(run, x0, u[:-1].T, wind_col)[0].T
@@ -219,20 +203,51 @@ def simulate(
         condition = f"open-loop run from {flight_condition(x0, wind_col)}"
         raise SimulationError(evaluation_failure(model, error, condition)) from error
     states = np.vstack([x0, trajectory])
-    bad = first_bad_row(states)
-    if bad is not None:
-        k, kind = bad
-        last = states[max(k - 1, 0)]
-        detail = {
-            "gimbal lock": f"pitch theta = {math.degrees(states[k, 7]):.2f} deg",
-            "non-finite state": "the state is no longer finite",
-            "divergence": f"the state ran away: {np.array2string(states[k], precision=4)}",
-        }[kind]
-        raise SimulationError(
-            f"simulation stopped at t = {time[k]:.4g} s ({kind}): {detail}; last good state "
-            f"{np.array2string(last, precision=4)}",
-            time=float(time[k]),
-        )
+    _raise_if_diverged(states, time)
     names = model.motor_state_names if motors else model.state_names
     input_names = model.voltage_names if motors else model.rotor_speed_names
     return SimulationResult(time, states, u, names, input_names)
+
+
+def _initial_state(model: Model, x0, motors: bool) -> np.ndarray:
+    """``x0`` as a flat float array, checked for size and gimbal lock."""
+    nx = N_BODY_STATES + model.n_rotors if motors else N_BODY_STATES
+    x0 = np.asarray(x0, dtype=float).ravel()
+    if x0.shape != (nx,):
+        raise ValueError(
+            f"x0 has shape {x0.shape}; expected ({nx},) "
+            f"({'12 + n rotor speeds' if motors else '12 rigid-body states'})"
+        )
+    check_attitude(x0[THETA], what="the initial state")
+    return x0
+
+
+def _input_samples(model: Model, inputs, time: np.ndarray, motors: bool) -> np.ndarray:
+    """(N + 1, n) inputs at ``time``, clipped to what the supply (or a rotor) can give."""
+    n = model.n_rotors
+    if callable(inputs):
+        u = np.array([np.asarray(inputs(t), dtype=float).ravel() for t in time])
+    else:
+        u = np.tile(np.asarray(inputs, dtype=float).ravel(), (len(time), 1))
+    if u.shape != (len(time), n):
+        raise ValueError(f"inputs give {u.shape[1:]} values per step; expected {n} (one per rotor)")
+    return np.clip(u, 0.0, model.v_max) if motors else np.maximum(u, 0.0)
+
+
+def _raise_if_diverged(states: np.ndarray, time: np.ndarray) -> None:
+    """Raise :class:`SimulationError` at the first non-finite, gimbal-locked or runaway row."""
+    bad = first_bad_row(states)
+    if bad is None:
+        return
+    k, kind = bad
+    last = states[max(k - 1, 0)]
+    detail = {
+        "gimbal lock": f"pitch theta = {math.degrees(states[k, THETA]):.2f} deg",
+        "non-finite state": "the state is no longer finite",
+        "divergence": f"the state ran away: {np.array2string(states[k], precision=4)}",
+    }[kind]
+    raise SimulationError(
+        f"simulation stopped at t = {time[k]:.4g} s ({kind}): {detail}; last good state "
+        f"{np.array2string(last, precision=4)}",
+        time=float(time[k]),
+    )

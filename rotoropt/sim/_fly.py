@@ -73,9 +73,6 @@ class Controller(Protocol):
     def __call__(self, t: float, measured: np.ndarray, reference: np.ndarray) -> np.ndarray: ...
 
 
-# ------------------------------------------------------------------ helpers
-
-
 # ---------------------------------------------------------------------- fly
 def fly(
     vehicle: Vehicle | Model | str | Path,
@@ -138,35 +135,45 @@ def fly(
         )
     from rotoropt.sim._python_loop import fly_python
 
-    return fly_python(
-        model,
-        reference,
-        controller,
-        gains,
-        disturbances,
-        duration,
-        dt,
-        motors,
-        x0,
-        compiled,
-        integrator,
-    )
+    arguments = (gains, disturbances, duration, dt, motors, x0, compiled, integrator)
+    return fly_python(model, reference, controller, *arguments)
 
 
 def _fly_pid(model, reference, gains, disturbances, duration, dt, motors, x0, compiled, integrator):
     loop = loop_for(model, gains, dt, motors, log=True, integrator=integrator)
     periods = max(1, int(round(duration / loop.period_time)))
-    k_steps = loop.steps
-    steps = periods * k_steps
-    time, ref, dist = sample_inputs(model, reference, disturbances, steps, dt)
+    time, ref, dist = sample_inputs(model, reference, disturbances, periods * loop.steps, dt)
     row0 = start_row(reference, ref[0])
-    x = x_start = initial_state(model, x0, row0, motors)
-    hover = hover_rotor_speeds(model)
-    xc = initial_controller_state(loop, x, row0, hover)
-    totals = np.zeros(2)
+    x_start = initial_state(model, x0, row0, motors)
+    xc = initial_controller_state(loop, x_start, row0, hover_rotor_speeds(model))
+    per_period = _period_inputs(loop, ref, dist, periods)
+    function = runner(loop, "period", lambda: loop.period, compiled)
+    log = _run_periods(model, loop, function, gains, time, x_start, xc, per_period, periods)
+    layout = loop.log_layout()
+    return build_result(
+        model,
+        "pid",
+        time,
+        ref,
+        x_start,
+        log,
+        layout,
+        loop,
+        saturated=log[:, layout["saturated"]].ravel() > 0.5,
+        idle=gains["idle"],
+        reference=reference,
+        internals=_internals(log[:, layout["internals"]]),
+    )
+
+
+def _period_inputs(loop, ref, dist, periods: int) -> dict[str, np.ndarray]:
+    """The per-step samples regrouped into one column per outer period, as
+    ``ClosedLoop.period`` takes them (reference, parameters and health at the period's
+    start, wind at every step, sensor noise at every inner period)."""
+    k_steps = loop.steps
     starts = np.arange(periods) * k_steps
     inner = np.arange(loop.inner_per_outer) * loop.steps_per_inner
-    per_period = {
+    return {
         "ref": ref[starts].T,
         "p": dist.parameters[starts].T,
         "wind": dist.wind.reshape(periods, 3 * k_steps).T,
@@ -175,8 +182,14 @@ def _fly_pid(model, reference, gains, disturbances, duration, dt, motors, x0, co
         .reshape(periods, N_BODY_STATES * loop.inner_per_outer)
         .T,
     }
-    function = runner(loop, "period", lambda: loop.period, compiled)
+
+
+def _run_periods(model, loop, function, gains, time, x, xc, per_period, periods: int):
+    """Iterate ``function`` (one outer period) over the flight, a chunk of periods per
+    call, stopping at the first chunk that diverges; returns the (steps, rows) log."""
+    k_steps = loop.steps
     chunk = max(1, int(round(CHUNK_SECONDS / loop.period_time)))
+    totals = np.zeros(2)
     logs = []
     bound: dict[int, BoundFunction] = {}  # per call: a BoundFunction's buffers are not shared
     g, pc = gains.vector(), model.parameters.values
@@ -206,24 +219,14 @@ def _fly_pid(model, reference, gains, disturbances, duration, dt, motors, x0, co
             offset = start * k_steps
             raise_diverged(model.vehicle.name, time[offset:], states, bad[0] + 1, bad[1])
         x, xc, totals = (out[k][:, -1].copy() for k in range(3))
-    log = np.hstack(logs).T  # (steps, rows)
-    layout = loop.log_layout()
-    values = held(log[:, layout["internals"]])
+    return np.hstack(logs).T
+
+
+def _internals(columns: np.ndarray):
+    """The PID's logged internals, held between updates and split into its named groups."""
+    values = held(columns)
     groups, names, k = {}, {}, 0
-    for group, columns in INTERNAL_NAMES:
-        groups[group], names[group] = values[:, k : k + len(columns)], columns
-        k += len(columns)
-    return build_result(
-        model,
-        "pid",
-        time,
-        ref,
-        x_start,
-        log,
-        layout,
-        loop,
-        saturated=log[:, layout["saturated"]].ravel() > 0.5,
-        idle=gains["idle"],
-        reference=reference,
-        internals=(groups, names),
-    )
+    for group, group_columns in INTERNAL_NAMES:
+        groups[group], names[group] = values[:, k : k + len(group_columns)], group_columns
+        k += len(group_columns)
+    return groups, names
