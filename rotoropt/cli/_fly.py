@@ -20,6 +20,15 @@ def register(commands) -> None:
         "of the trajectory) and print the flight metrics.",
     )
     p.add_argument("vehicle", metavar="VEHICLE")
+    _trajectory_options(p)
+    _disturbance_options(p)
+    _controller_options(p)
+    _output_options(p)
+    p.set_defaults(run=_fly)
+
+
+def _trajectory_options(p) -> None:
+    """The reference and the flight's length."""
     p.add_argument("--trajectory", choices=_TRAJECTORIES, default="hold", help="(hold)")
     p.add_argument(
         "--target",
@@ -46,6 +55,10 @@ def register(commands) -> None:
         "--duration", type=positive("duration", unit="s"), default=10.0, metavar="S",
         help="seconds (10)",
     )  # fmt: skip
+
+
+def _disturbance_options(p) -> None:
+    """Wind, gust and a rotor failure."""
     p.add_argument(
         "--wind",
         nargs=3,
@@ -72,6 +85,10 @@ def register(commands) -> None:
         metavar="S",
         help="time of the rotor failure, within the flight (1 s); needs --fail-rotor",
     )
+
+
+def _controller_options(p) -> None:
+    """The controller, its gains, and the reference's slowing."""
     p.add_argument(
         "--gains", metavar="FILE", help="PID gains TOML (missing keys from the vehicle's defaults)"
     )
@@ -96,6 +113,10 @@ def register(commands) -> None:
         "the flight then depends on the machine's speed and load (default: no cap, only "
         "the iteration budget)",
     )
+
+
+def _output_options(p) -> None:
+    """Figure, CSV and JSON outputs."""
     p.add_argument("--plot", metavar="FILE", help="save a figure of the flight (PNG, PDF, ...)")
     p.add_argument("--csv", metavar="FILE", help="save every signal as CSV")
     p.add_argument(
@@ -103,7 +124,6 @@ def register(commands) -> None:
         action="store_true",
         help="print the metrics as one JSON object: " + ", ".join(_METRIC_KEYS),
     )
-    p.set_defaults(run=_fly)
 
 
 _GUST_START, _GUST_LENGTH = 1.0, 2.0
@@ -174,25 +194,13 @@ def _disturbances(args, n_rotors: int):
 
 def _fly(args) -> int:
     check_options(args)
-    from rotoropt._util.output import FIGURE_SUFFIXES, output_file
-
-    plot = (
-        None
-        if args.plot is None
-        else output_file(args.plot, what="--plot", suffixes=FIGURE_SUFFIXES)
-    )
-    csv = None if args.csv is None else output_file(args.csv, what="--csv")
-    if plot is not None and csv is not None and plot.resolve() == csv.resolve():
-        raise ValueError(f"--plot and --csv name the same file {str(plot)!r}")
+    plot, csv = _output_paths(args)
     from rotoropt.pid._gains import default_gains
     from rotoropt.pid._gains_file import load_gains
     from rotoropt.sim._fly import fly
     from rotoropt.sim._setup import check_flight_arguments, resolve_model
 
-    if args.real_time is not None and args.controller == "pid":
-        raise ValueError("--real-time caps the MPC's solver: use it with --controller lmpc/nmpc")
-    if args.real_time is not None and not (math.isfinite(args.real_time) and args.real_time > 0):
-        raise ValueError(f"--real-time {args.real_time}: must be a positive number of seconds")
+    _check_real_time(args)
     model = resolve_model(args.vehicle)
     gains = default_gains(model)
     if args.gains:
@@ -202,19 +210,10 @@ def _fly(args) -> int:
     # Before sampling the reference over the flight or building an MPC.
     check_flight_arguments(args.duration, 1e-3, disturbances, reference)
     reference, demand = _feasible(args, model, reference)
-    controller = "pid"
-    if args.controller != "pid":
-        from rotoropt.mpc._config import MpcConfig
-        from rotoropt.mpc._linear import LinearMpc
-        from rotoropt.mpc._nonlinear import NonlinearMpc
-
-        kind = LinearMpc if args.controller == "lmpc" else NonlinearMpc
-        config = MpcConfig(real_time=args.real_time)
-        controller = kind(model, reference=reference, config=config)
     result = fly(
         model,
         reference,
-        controller=controller,
+        controller=_controller(args, model, reference),
         gains=gains,
         disturbances=disturbances,
         duration=args.duration,
@@ -229,20 +228,57 @@ def _fly(args) -> int:
         if solver is not None:
             out["mpc"] = solver
         print(json.dumps(out))
-        return 0
+    else:
+        _print_report(args, model, result, demand, metrics, solver, plot, csv)
+    return 0
+
+
+def _output_paths(args):
+    """The ``--plot`` and ``--csv`` paths, checked before the flight."""
+    from rotoropt._util.output import FIGURE_SUFFIXES, output_file
+
+    plot = (
+        None
+        if args.plot is None
+        else output_file(args.plot, what="--plot", suffixes=FIGURE_SUFFIXES)
+    )
+    csv = None if args.csv is None else output_file(args.csv, what="--csv")
+    if plot is not None and csv is not None and plot.resolve() == csv.resolve():
+        raise ValueError(f"--plot and --csv name the same file {str(plot)!r}")
+    return plot, csv
+
+
+def _check_real_time(args) -> None:
+    if args.real_time is not None and args.controller == "pid":
+        raise ValueError("--real-time caps the MPC's solver: use it with --controller lmpc/nmpc")
+    if args.real_time is not None and not (math.isfinite(args.real_time) and args.real_time > 0):
+        raise ValueError(f"--real-time {args.real_time}: must be a positive number of seconds")
+
+
+def _controller(args, model, reference):
+    """``"pid"``, or the MPC named by ``--controller`` (it previews ``reference``)."""
+    if args.controller == "pid":
+        return "pid"
+    from rotoropt.mpc._config import MpcConfig
+    from rotoropt.mpc._linear import LinearMpc
+    from rotoropt.mpc._nonlinear import NonlinearMpc
+
+    kind = LinearMpc if args.controller == "lmpc" else NonlinearMpc
+    config = MpcConfig(real_time=args.real_time)
+    return kind(model, reference=reference, config=config)
+
+
+_UNITS = {"rmse": "m", "max_error": "m", "settling_time": "s", "energy": "J", "peak_current": "A"}
+
+
+def _print_report(args, model, result, demand, metrics, solver, plot, csv) -> None:
+    """The flight's metrics as text, one per line, with the solver and file lines."""
     label = args.controller.upper()
     print(f"{model.vehicle.name}: {args.trajectory} for {result.time[-1]:.2f} s ({label})")
     print(f"  feasibility        {demand.summary()}")
     for key in (*_METRIC_KEYS, "peak_current"):
         value = metrics[key]
-        unit = {
-            "rmse": "m",
-            "max_error": "m",
-            "settling_time": "s",
-            "energy": "J",
-            "peak_current": "A",
-        }.get(key, "")
-        text = "n/a" if value is None else f"{value:.4g} {unit}".strip()
+        text = "n/a" if value is None else f"{value:.4g} {_UNITS.get(key, '')}".strip()
         print(f"  {key:18s} {text}")
     if solver is not None:
         cap = "no wall-clock cap" if args.real_time is None else f"{args.real_time:g} s cap"
@@ -254,7 +290,6 @@ def _fly(args) -> int:
     for label, path in (("figure", plot), ("csv", csv)):
         if path:
             print(f"  {label} written to {path}")
-    return 0
 
 
 _SOLVER_KEYS = ("steps", "failures", "iteration_limited", "time_limited", "reinitialised")

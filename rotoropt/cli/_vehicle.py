@@ -57,17 +57,25 @@ def _vehicles(args) -> int:
 def _show(args) -> int:
     import warnings
 
-    import numpy as np
-
-    from rotoropt.analysis._allocation import hover_rotor_speeds
     from rotoropt.errors import ImplausibleVehicleWarning
     from rotoropt.model._resolve import as_model
-    from rotoropt.vehicle._plausibility import allocation_condition, vehicle_warnings
 
     with warnings.catch_warnings():  # printed below, with the rest of the description
         warnings.simplefilter("ignore", ImplausibleVehicleWarning)
         model = as_model(args.vehicle)
     vehicle = model.vehicle
+    _print_body(vehicle)
+    _print_rotors(vehicle, model)
+    print("\n  " + _power_model_line(vehicle, model))
+    _print_motors(vehicle)
+    _print_allocation(model)
+    _print_hover(vehicle, model)
+    _print_checks(vehicle, model)
+    return 0
+
+
+def _print_body(vehicle) -> None:
+    """Name, source, mass, gravity, inertia and airframe drag."""
     print(f"{vehicle.name}  ({vehicle.source})")
     if vehicle.citation:
         print(f"  source: {vehicle.citation}")
@@ -81,6 +89,10 @@ def _show(args) -> int:
         f"  aero          drag [c_x, c_y, c_z] = {list(vehicle.aero.drag)} N/(m/s)^2, "
         f"rotor drag k_h = {vehicle.aero.rotor_drag:.3g} N s/m per rad/s"
     )
+
+
+def _print_rotors(vehicle, model) -> None:
+    """One line per rotor: position, spin, coefficients, propeller model, speed limit."""
     print(
         "\n  rotor  arm(m)  angle(deg)  height(m)  spin  k_thrust(N/(rad/s)^2)  "
         "k_torque(N m/(rad/s)^2)  model      Omega_max(rad/s)"
@@ -92,7 +104,10 @@ def _show(args) -> int:
             f"{model.k_thrust[i]:21.4e}  {model.k_torque[i]:23.4e}  "
             f"{rotor.propeller.model:9s}  {model.omega_max[i]:16.1f}"
         )
-    print("\n  " + _power_model_line(vehicle, model))
+
+
+def _print_motors(vehicle) -> None:
+    """One line per motor: its constants and supply voltage."""
     print("\n  motor  k_e(V s/rad)  k_tau(N m/A)  R(ohm)  k_df(N m s/rad)  J(kg m^2)  v_max(V)")
     for i, rotor in enumerate(vehicle.rotors):
         m = rotor.motor
@@ -100,9 +115,20 @@ def _show(args) -> int:
             f"  {i + 1:5d}  {m.k_e:12.4e}  {m.torque_constant:12.4e}  {m.resistance:6.3f}  "
             f"{m.k_df:15.3e}  {m.rotor_inertia:9.2e}  {m.v_max:8.2f}"
         )
+
+
+def _print_allocation(model) -> None:
     print("\n  allocation  [T_total (N), M_x, M_y, M_z (N m)] = A @ Omega^2 (rad/s)^2")
     for label, row in zip(("T_total", "M_x", "M_y", "M_z"), model.allocation, strict=True):
         print(f"  {label:>8s}  " + "  ".join(f"{v:11.4e}" for v in row))
+
+
+def _print_hover(vehicle, model) -> None:
+    """The hover operating point: each rotor's speed, thrust, voltage and current."""
+    import numpy as np
+
+    from rotoropt.analysis._allocation import hover_rotor_speeds
+
     omega = hover_rotor_speeds(model)
     _, _, thrust, torque = model.wrench(np.zeros(12), omega, np.zeros(3))
     volts = np.asarray(model.hold_voltage(omega, torque)).ravel()
@@ -123,6 +149,12 @@ def _show(args) -> int:
     print(f"  {_merit_line(model)}")
     inertia_note = "included" if model.rotor_inertia else "off"
     print(f"  rotor inertia (gyroscopic moment, spin-up reaction) {inertia_note}")
+
+
+def _print_checks(vehicle, model) -> None:
+    """The allocation's conditioning and the plausibility warnings."""
+    from rotoropt.vehicle._plausibility import allocation_condition, vehicle_warnings
+
     print(f"\n  allocation condition number (rows scaled) {allocation_condition(vehicle):.3g}")
     found = list(vehicle_warnings(vehicle))
     ratio = float(model.k_thrust @ model.omega_max**2) / vehicle.weight
@@ -134,7 +166,6 @@ def _show(args) -> int:
     print(f"  plausibility: {len(found)} warning{'s' if len(found) != 1 else ''}")
     for message in found:
         print(f"  warning: {message}")
-    return 0
 
 
 def _power_model_line(vehicle, model) -> str:

@@ -85,6 +85,33 @@ def flight_metrics(
         rule; ``peak_current = max |current|``; ``saturated_fraction`` the share of
         samples with any saturation.
     """
+    t, p, ref, pw, cur, sat = _check_samples(
+        time, position, reference_position, power, current, saturated
+    )
+    band = float(band)
+    if not 0.0 < band < 1.0:
+        raise ValueError(f"band must be in (0, 1), got {band!r}")
+    error = np.linalg.norm(p - ref, axis=1)
+    if (step_from is None) != (step_to is None):
+        raise ValueError("give both step_from and step_to, or neither")
+    settling, overshoot = None, None
+    if step_to is not None:
+        settling, overshoot = _step_response(t, p, step_from, step_to, band)
+    peak_current = float(np.max(np.abs(cur))) if cur.size else 0.0
+    saturated_any = sat if sat.ndim == 1 else np.any(sat, axis=1)
+    return FlightMetrics(
+        rmse=float(np.sqrt(np.mean(error**2))),
+        max_error=float(np.max(error)),
+        settling_time=settling,
+        overshoot=overshoot,
+        energy=float(trapezoid(pw, t)) if len(t) > 1 else 0.0,
+        peak_current=peak_current,
+        saturated_fraction=float(np.mean(saturated_any)),
+    )
+
+
+def _check_samples(time, position, reference_position, power, current, saturated):
+    """The sampled signals as arrays, each checked for finiteness and shape."""
     t = _array(time, "time", "(N,) s")
     n = len(t)
     if t.ndim != 1 or n < 1:
@@ -105,37 +132,25 @@ def flight_metrics(
     sat = np.asarray(saturated, dtype=bool)
     if sat.shape[:1] != (n,) or sat.ndim > 2:
         raise ValueError(f"saturated must have shape ({n},) or ({n}, n), got shape {sat.shape}")
-    band = float(band)
-    if not 0.0 < band < 1.0:
-        raise ValueError(f"band must be in (0, 1), got {band!r}")
+    return t, p, ref, pw, cur, sat
 
-    error = np.linalg.norm(p - ref, axis=1)
-    settling, overshoot = None, None
-    if (step_from is None) != (step_to is None):
-        raise ValueError("give both step_from and step_to, or neither")
-    if step_to is not None:
-        start = _array(step_from, "step_from", "(3,) m")
-        target = _array(step_to, "step_to", "(3,) m")
-        if start.shape != (3,) or target.shape != (3,):
-            raise ValueError(
-                f"step_from and step_to must have shape (3,), got {start.shape}, {target.shape}"
-            )
-        length = float(np.linalg.norm(target - start))
-        if length > 0.0:
-            settling = _settling_time(t, np.linalg.norm(p - target, axis=1), band * length)
-            direction = (target - start) / length
-            overshoot = max(0.0, float(np.max((p - target) @ direction)) / length)
-    peak_current = float(np.max(np.abs(cur))) if cur.size else 0.0
-    saturated_any = sat if sat.ndim == 1 else np.any(sat, axis=1)
-    return FlightMetrics(
-        rmse=float(np.sqrt(np.mean(error**2))),
-        max_error=float(np.max(error)),
-        settling_time=settling,
-        overshoot=overshoot,
-        energy=float(trapezoid(pw, t)) if n > 1 else 0.0,
-        peak_current=peak_current,
-        saturated_fraction=float(np.mean(saturated_any)),
-    )
+
+def _step_response(t, p, step_from, step_to, band: float):
+    """Settling time and overshoot of the step ``step_from -> step_to`` (both ``None``
+    for a zero-length step)."""
+    start = _array(step_from, "step_from", "(3,) m")
+    target = _array(step_to, "step_to", "(3,) m")
+    if start.shape != (3,) or target.shape != (3,):
+        raise ValueError(
+            f"step_from and step_to must have shape (3,), got {start.shape}, {target.shape}"
+        )
+    length = float(np.linalg.norm(target - start))
+    if length == 0.0:
+        return None, None
+    settling = _settling_time(t, np.linalg.norm(p - target, axis=1), band * length)
+    direction = (target - start) / length
+    overshoot = max(0.0, float(np.max((p - target) @ direction)) / length)
+    return settling, overshoot
 
 
 def _settling_time(t: np.ndarray, distance: np.ndarray, limit: float) -> float | None:
