@@ -201,12 +201,27 @@ def default_gains(
     positive(outer_rate, "outer_rate", unit="Hz")
     positive(inner_rate, "inner_rate", unit="Hz")
     model = as_model(vehicle)
-    values = dict.fromkeys(GAIN_NAMES, 0.0)
     tau = float(np.max(_motor_time_constants(model, hover_rotor_speeds(model))))
     motor_p = float(np.clip(tau / (5 * dt) - 1, 0.0, 10.0))
     tau_closed = tau / (1 + motor_p)
     delay = 0.5 / inner_rate + 0.5 * dt
     w_rate = min(_crossover(tau_closed, delay, math.radians(60)), 2 * math.pi * inner_rate / 20)
+    values = dict.fromkeys(GAIN_NAMES, 0.0)
+    values.update(_loop_gains(w_rate, outer_rate))
+    values["rate_d_tau"] = max(tau_closed / 2, 2 / inner_rate)
+    values["motor_p"] = motor_p
+    values["idle"] = 0.05
+    values.update(_limits(model, values["idle"], w_rate))
+    return PidGains(
+        tuple(values[name] for name in GAIN_NAMES), outer_rate=outer_rate, inner_rate=inner_rate
+    )
+
+
+def _loop_gains(w_rate: float, outer_rate: float) -> dict[str, float]:
+    """The cascade's gains from the rate-loop crossover ``w_rate`` (rad/s): each outer loop
+    about four times slower than the loop inside it, the outer loops also well below
+    their sampling rate ``outer_rate`` (Hz)."""
+    values = {}
     w_att = w_rate / 4
     w_vel = min(w_att / 3.5, 2 * math.pi * outer_rate / 25)
     w_pos = w_vel / 3
@@ -225,9 +240,13 @@ def default_gains(
     values["att_p_yaw"] = w_att / 2
     values["rate_p_yaw"] = w_rate / 3
     values["rate_i_yaw"] = (w_rate / 3) ** 2 / 10
-    values["rate_d_tau"] = max(tau_closed / 2, 2 / inner_rate)
-    values["motor_p"] = motor_p
-    values["idle"] = 0.05
+    return values
+
+
+def _limits(model, idle: float, w_rate: float) -> dict[str, float]:
+    """Speed, tilt, acceleration, rate and integrator limits, from the thrust-to-weight
+    ratio, the yaw authority above ``idle`` and the rate-loop crossover ``w_rate``."""
+    values = {}
     g = model.vehicle.gravity
     thrust_to_weight = float(model.k_thrust @ model.omega_max**2) / model.vehicle.weight
     climb_accel = max(0.5 * (thrust_to_weight - 1) * g, 0.5)
@@ -240,16 +259,12 @@ def default_gains(
     values["max_accel_down"] = 0.5 * g
     values["max_rate_rp"] = math.radians(220.0)
     values["max_yaw_rate"] = math.radians(90.0)
-    values["max_yaw_accel"] = (
-        0.5 * _yaw_authority(model, values["idle"]) / model.vehicle.inertia_matrix[2, 2]
-    )
+    values["max_yaw_accel"] = 0.5 * _yaw_authority(model, idle) / model.vehicle.inertia_matrix[2, 2]
     values["int_limit_xy"] = 0.3 * g
     values["int_limit_z"] = 0.3 * g
     values["int_limit_rp"] = 0.3 * w_rate * values["max_rate_rp"]
     values["int_limit_yaw"] = 0.3 * w_rate * values["max_yaw_rate"]
-    return PidGains(
-        tuple(values[name] for name in GAIN_NAMES), outer_rate=outer_rate, inner_rate=inner_rate
-    )
+    return values
 
 
 def _motor_time_constants(model, speed) -> np.ndarray:

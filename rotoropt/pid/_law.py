@@ -164,19 +164,7 @@ def outer_update(
     sl = state_slices(n_rotors)
     position, velocity_body, euler = measured[0:3], measured[3:6], measured[6:9]
     velocity = rotation_inertial_from_body(euler[0], euler[1], euler[2]) @ velocity_body
-    error = reference[REF_POSITION] - position
-    kp = _vec(g, "pos_p", "xyz")
-    v_ref_xy = ca.vertcat(
-        _sqrt_p(error[0], kp[0], g["max_accel_xy"]), _sqrt_p(error[1], kp[1], g["max_accel_xy"])
-    )
-    v_ref_z = _sqrt_p(
-        error[2], kp[2], ca.if_else(error[2] < 0, g["max_accel_up"], g["max_accel_down"])
-    )
-    v_ref_xy = v_ref_xy + reference[3:5]
-    speed = ca.sqrt(ca.sumsqr(v_ref_xy) + 1e-12)
-    v_ref_xy = v_ref_xy * ca.fmin(1, g["max_speed_xy"] / speed)
-    v_ref_z = _clip(v_ref_z + reference[5], -g["max_climb"], g["max_descent"])
-    v_ref = ca.vertcat(v_ref_xy, v_ref_z)
+    v_ref = _velocity_reference(reference[REF_POSITION] - position, reference, g)
 
     v_error = v_ref - velocity
     dfilt = _filtered_derivative(
@@ -195,26 +183,16 @@ def outer_update(
     unsat = wanted - drag_acc  # what thrust and gravity alone must give
     limits = (gravity, g["max_tilt"], g["max_accel_up"], g["max_accel_down"])
     acc, xy_scale = _limited_acceleration(unsat, *limits)
-
-    saturation = state[sl["saturation"]]  # roll/pitch, thrust excess sign, yaw
     increment = _vec(g, "vel_i", "xyz") * v_error * period
-    xy_saturated = ca.logic_or(xy_scale < 1 - 1e-9, saturation[0] > 0.5)
-    out_xy = ca.vertcat(
-        *[ca.logic_and(xy_saturated, increment[k] * unsat[k] > 0) for k in range(2)]
-    )
-    top = ca.logic_or(unsat[2] < -g["max_accel_up"], saturation[1] < -0.5)  # out of upward thrust
-    bottom = ca.logic_or(unsat[2] > g["max_accel_down"], saturation[1] > 0.5)
-    out_z = ca.logic_or(ca.logic_and(top, increment[2] < 0), ca.logic_and(bottom, increment[2] > 0))
-    new_integral = ca.vertcat(
-        _clamp_integrator(integral[0:2], increment[0:2], out_xy, g["int_limit_xy"]),
-        _clamp_integrator(integral[2], increment[2], out_z, g["int_limit_z"]),
+    new_integral = _velocity_integral(
+        integral, increment, unsat, xy_scale, state[sl["saturation"]], g
     )
     yaw_ref, yaw_rate = reference[REF_YAW], reference[REF_YAW_RATE]
     # Jerk of the reference from successive acceleration feed-forwards (one outer period
     # behind), less the drag's rate along the reference, carried through the tilt and
-    # vertical limits (at the tilt limit only the direction may turn; without this the
-    # attitude-rate feed-forward drove the tilt 6 deg past the limit on figure-eights). The
-    # inner loop turns it into an attitude-rate feed-forward.
+    # vertical limits (at the tilt limit only the direction may turn, so the attitude-rate
+    # feed-forward must not push the tilt past it). The inner loop turns it into an
+    # attitude-rate feed-forward.
     jerk = (reference[REF_ACCELERATION] - state[sl["acc_ff_prev"]]) / period - drag_rate
     jerk = _limited_acceleration_rate(unsat, jerk, *limits)
     new_state = ca.vertcat(
@@ -229,6 +207,41 @@ def outer_update(
         state[sl["rate_int"].start :],
     )
     return OuterOutput(new_state, v_ref, acc)
+
+
+def _velocity_reference(error, reference, g):
+    """The position loop: a square-root P law on the position ``error`` (NED, m) plus the
+    reference velocity, within the horizontal speed and climb/descent limits (m/s)."""
+    kp = _vec(g, "pos_p", "xyz")
+    v_ref_xy = ca.vertcat(
+        _sqrt_p(error[0], kp[0], g["max_accel_xy"]), _sqrt_p(error[1], kp[1], g["max_accel_xy"])
+    )
+    v_ref_z = _sqrt_p(
+        error[2], kp[2], ca.if_else(error[2] < 0, g["max_accel_up"], g["max_accel_down"])
+    )
+    v_ref_xy = v_ref_xy + reference[3:5]
+    speed = ca.sqrt(ca.sumsqr(v_ref_xy) + 1e-12)
+    v_ref_xy = v_ref_xy * ca.fmin(1, g["max_speed_xy"] / speed)
+    v_ref_z = _clip(v_ref_z + reference[5], -g["max_climb"], g["max_descent"])
+    return ca.vertcat(v_ref_xy, v_ref_z)
+
+
+def _velocity_integral(integral, increment, unsat, xy_scale, saturation, g):
+    """The velocity integrators after ``increment``, frozen where they would push further
+    into a limit: the tilt limit or the inner loop's roll/pitch saturation (horizontal),
+    the thrust limits (vertical). ``saturation`` is the inner loop's (roll/pitch, thrust
+    excess sign, yaw) flags."""
+    xy_saturated = ca.logic_or(xy_scale < 1 - 1e-9, saturation[0] > 0.5)
+    out_xy = ca.vertcat(
+        *[ca.logic_and(xy_saturated, increment[k] * unsat[k] > 0) for k in range(2)]
+    )
+    top = ca.logic_or(unsat[2] < -g["max_accel_up"], saturation[1] < -0.5)  # out of upward thrust
+    bottom = ca.logic_or(unsat[2] > g["max_accel_down"], saturation[1] > 0.5)
+    out_z = ca.logic_or(ca.logic_and(top, increment[2] < 0), ca.logic_and(bottom, increment[2] > 0))
+    return ca.vertcat(
+        _clamp_integrator(integral[0:2], increment[0:2], out_xy, g["int_limit_xy"]),
+        _clamp_integrator(integral[2], increment[2], out_z, g["int_limit_z"]),
+    )
 
 
 def _limited_acceleration(unsat, gravity, max_tilt, max_up, max_down):
@@ -282,21 +295,7 @@ def inner_update(
     thrust = mass * (gravity - acc[2]) / tilt
     yaw_ref = state[sl["yaw_ref"]]
     attitude_error = ca.vertcat(phi_ref - phi, theta_ref - theta, wrap_angle(yaw_ref - psi))
-    euler_rate = ca.vertcat(
-        g["att_p_roll"] * attitude_error[0] + rate_ff[0],
-        g["att_p_pitch"] * attitude_error[1] + rate_ff[1],
-        _sqrt_p(attitude_error[2], g["att_p_yaw"], g["max_yaw_accel"]),
-    )
-    euler_rate = ca.vertcat(
-        _clip(euler_rate[0], -g["max_rate_rp"], g["max_rate_rp"]),
-        _clip(euler_rate[1], -g["max_rate_rp"], g["max_rate_rp"]),
-        _clip(euler_rate[2] + state[sl["yaw_rate_ff"]], -g["max_yaw_rate"], g["max_yaw_rate"]),
-    )
-    sp, cp, st, ct = ca.sin(phi), ca.cos(phi), ca.sin(theta), ca.cos(theta)
-    w_inverse = ca.vertcat(
-        ca.horzcat(1, 0, -st), ca.horzcat(0, cp, sp * ct), ca.horzcat(0, -sp, cp * ct)
-    )
-    rate_ref = w_inverse @ euler_rate
+    rate_ref = _rate_reference(attitude_error, rate_ff, state[sl["yaw_rate_ff"]], phi, theta, g)
 
     rate_error = rate_ref - rates
     dfilt = _filtered_derivative(
@@ -315,15 +314,7 @@ def inner_update(
     increment = _vec(g, "rate_i", ("roll", "pitch", "yaw")) * rate_error * period
     rp_saturated = mix.roll_pitch_scale < 1 - 1e-9
     yaw_saturated = mix.yaw_scale < 1 - 1e-9
-    out = ca.vertcat(
-        ca.logic_and(rp_saturated, increment[0] * angular_acc[0] > 0),
-        ca.logic_and(rp_saturated, increment[1] * angular_acc[1] > 0),
-        ca.logic_and(yaw_saturated, increment[2] * angular_acc[2] > 0),
-    )
-    new_integral = ca.vertcat(
-        _clamp_integrator(integral[0:2], increment[0:2], out[0:2], g["int_limit_rp"]),
-        _clamp_integrator(integral[2], increment[2], out[2], g["int_limit_yaw"]),
-    )
+    new_integral = _rate_integral(integral, increment, angular_acc, rp_saturated, yaw_saturated, g)
     excess = mix.thrust - thrust
     tolerance = 1e-9 * (ca.fabs(thrust) + 1e-9)
     thrust_flag = ca.if_else(excess > tolerance, 1, ca.if_else(excess < -tolerance, -1, 0))
@@ -345,6 +336,40 @@ def inner_update(
         moment_ref=moment,
         scales=ca.vertcat(mix.roll_pitch_scale, mix.yaw_scale),
         saturated=saturated,
+    )
+
+
+def _rate_reference(attitude_error, rate_ff, yaw_rate_ff, phi, theta, g):
+    """The attitude loop: Euler-angle rates from P laws on ``attitude_error`` (rad) plus
+    the feed-forwards, within the rate limits, as body rates (rad/s) through W^-1."""
+    euler_rate = ca.vertcat(
+        g["att_p_roll"] * attitude_error[0] + rate_ff[0],
+        g["att_p_pitch"] * attitude_error[1] + rate_ff[1],
+        _sqrt_p(attitude_error[2], g["att_p_yaw"], g["max_yaw_accel"]),
+    )
+    euler_rate = ca.vertcat(
+        _clip(euler_rate[0], -g["max_rate_rp"], g["max_rate_rp"]),
+        _clip(euler_rate[1], -g["max_rate_rp"], g["max_rate_rp"]),
+        _clip(euler_rate[2] + yaw_rate_ff, -g["max_yaw_rate"], g["max_yaw_rate"]),
+    )
+    sp, cp, st, ct = ca.sin(phi), ca.cos(phi), ca.sin(theta), ca.cos(theta)
+    w_inverse = ca.vertcat(
+        ca.horzcat(1, 0, -st), ca.horzcat(0, cp, sp * ct), ca.horzcat(0, -sp, cp * ct)
+    )
+    return w_inverse @ euler_rate
+
+
+def _rate_integral(integral, increment, angular_acc, rp_saturated, yaw_saturated, g):
+    """The rate integrators after ``increment``, frozen on an axis whose allocation is
+    saturated while the increment pushes the same way as the demand."""
+    out = ca.vertcat(
+        ca.logic_and(rp_saturated, increment[0] * angular_acc[0] > 0),
+        ca.logic_and(rp_saturated, increment[1] * angular_acc[1] > 0),
+        ca.logic_and(yaw_saturated, increment[2] * angular_acc[2] > 0),
+    )
+    return ca.vertcat(
+        _clamp_integrator(integral[0:2], increment[0:2], out[0:2], g["int_limit_rp"]),
+        _clamp_integrator(integral[2], increment[2], out[2], g["int_limit_yaw"]),
     )
 
 

@@ -103,19 +103,47 @@ def hover_channels(
     loops, whose acceleration becomes a tilt reference. Euler-angle rates equal body rates
     at hover, so the attitude and position loops have ``c_k = 1``.
     """
-    from rotoropt.pid._gains import gain_layout
+    loops = _HoverLoops(system, 1.0 / gains.inner_rate, 1.0 / gains.outer_rate)
+    b, state, actuator = system.B, system.state_labels.index, system.input_labels.index
+    return (
+        Channel("M_x", loops.tilt("roll", "p", "phi", "v", "y", "y"), motor_lag),
+        Channel("M_y", loops.tilt("pitch", "q", "theta", "u", "x", "x"), motor_lag),
+        Channel(
+            "M_z",
+            (loops.rate("yaw", "r"), Loop("yaw", "psi", loops.inner, loops.index("att_p_yaw"))),
+            motor_lag,
+        ),
+        Channel(
+            "T",
+            (
+                loops.velocity("z", "w", 1.0 / b[state("w"), actuator("T")]),
+                Loop("down", "z", loops.outer, loops.index("pos_p_z")),
+            ),
+            motor_lag,
+        ),
+    )
 
-    index = gain_layout().index
-    a, b = system.A, system.B
-    state, actuator = system.state_labels.index, system.input_labels.index
-    inner, outer = 1.0 / gains.inner_rate, 1.0 / gains.outer_rate
 
-    def rate_loop(axis, rate):
-        scale = 1.0 / b[state(rate), actuator({"roll": "M_x", "pitch": "M_y", "yaw": "M_z"}[axis])]
+class _HoverLoops:
+    """Builds the PID's loops at hover: each names its gains by index in the gain vector
+    and takes its conversion ``c_k`` from the wrench-input linearisation ``system``."""
+
+    def __init__(self, system: control.StateSpace, inner: float, outer: float) -> None:
+        from rotoropt.pid._gains import gain_layout
+
+        self.index = gain_layout().index
+        self.a, self.b = system.A, system.B
+        self.state, self.actuator = system.state_labels.index, system.input_labels.index
+        self.inner, self.outer = inner, outer
+
+    def rate(self, axis: str, rate: str) -> Loop:
+        moment = {"roll": "M_x", "pitch": "M_y", "yaw": "M_z"}[axis]
+        scale = 1.0 / self.b[self.state(rate), self.actuator(moment)]
+        index = self.index
         return Loop(
             f"{axis} rate",
             rate,
-            inner,
+            self.inner,
             index(f"rate_p_{axis}"),
             index(f"rate_i_{axis}"),
             index(f"rate_d_{axis}"),
@@ -123,12 +151,13 @@ def hover_channels(
             scale,
         )
 
-    def velocity_loop(axis, velocity, scale):
+    def velocity(self, axis: str, velocity: str, scale: float) -> Loop:
         label = {"x": "north", "y": "east", "z": "vertical"}[axis]
+        index = self.index
         return Loop(
             f"{label} velocity",
             velocity,
-            outer,
+            self.outer,
             index(f"vel_p_{axis}"),
             index(f"vel_i_{axis}"),
             index(f"vel_d_{axis}"),
@@ -136,38 +165,21 @@ def hover_channels(
             scale,
         )
 
-    def tilt_channel(axis, actuator_name, rate, angle, velocity, position, horizontal):
-        return Channel(
-            actuator_name,
-            (
-                rate_loop(axis, rate),
-                Loop(axis, angle, inner, index(f"att_p_{axis}")),
-                velocity_loop(horizontal, velocity, 1.0 / a[state(velocity), state(angle)]),
-                Loop(
-                    {"x": "north", "y": "east"}[horizontal],
-                    position,
-                    outer,
-                    index(f"pos_p_{horizontal}"),
-                ),
+    def tilt(self, axis, rate, angle, velocity, position, horizontal) -> tuple[Loop, ...]:
+        """The roll or pitch chain: rate, angle, horizontal velocity (whose acceleration
+        becomes a tilt reference), position."""
+        scale = 1.0 / self.a[self.state(velocity), self.state(angle)]
+        return (
+            self.rate(axis, rate),
+            Loop(axis, angle, self.inner, self.index(f"att_p_{axis}")),
+            self.velocity(horizontal, velocity, scale),
+            Loop(
+                {"x": "north", "y": "east"}[horizontal],
+                position,
+                self.outer,
+                self.index(f"pos_p_{horizontal}"),
             ),
-            motor_lag,
         )
-
-    return (
-        tilt_channel("roll", "M_x", "p", "phi", "v", "y", "y"),
-        tilt_channel("pitch", "M_y", "q", "theta", "u", "x", "x"),
-        Channel(
-            "M_z", (rate_loop("yaw", "r"), Loop("yaw", "psi", inner, index("att_p_yaw"))), motor_lag
-        ),
-        Channel(
-            "T",
-            (
-                velocity_loop("z", "w", 1.0 / b[state("w"), actuator("T")]),
-                Loop("down", "z", outer, index("pos_p_z")),
-            ),
-            motor_lag,
-        ),
-    )
 
 
 def frequency_grid(sample_time: float, *, points: int = 120, lowest: float = 0.05) -> np.ndarray:

@@ -17,8 +17,27 @@ def plot_flight(result, *, path: str | Path | None = None) -> Figure:
     rotor speeds and voltages with their limits. Saved to ``path`` when given."""
     fig = Figure(figsize=(13, 9), layout="constrained")
     grid = fig.add_gridspec(3, 3)
-    t = result.time
-    ax3 = fig.add_subplot(grid[0:2, 0], projection="3d")
+    _path_panel(fig.add_subplot(grid[0:2, 0], projection="3d"), result)
+    _position_panel(fig.add_subplot(grid[0, 1]), result)
+    ax = fig.add_subplot(grid[0, 2])
+    ax.plot(result.time, result.position_error * 1000)
+    ax.set_ylabel("position error (mm)")
+    _attitude_panel(fig.add_subplot(grid[1, 1]), result)
+    _rates_panel(fig.add_subplot(grid[1, 2]), result)
+    _rotor_speed_panel(fig.add_subplot(grid[2, 0:2]), result)
+    _voltage_panel(fig.add_subplot(grid[2, 2]), result)
+    for a in fig.axes[1:]:
+        a.grid(True, alpha=0.3)
+        if a.get_subplotspec().rowspan.stop == 3:
+            a.set_xlabel("time (s)")
+    fig.suptitle(f"{result.vehicle}: {result.controller} flight")
+    if path is not None:
+        kind = figure_format(path)
+        atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format=kind))
+    return fig
+
+
+def _path_panel(ax3, result) -> None:
     # NED drawn as north, east, up so that "up" is up on the page.
     ax3.plot(
         result.reference[:, 0],
@@ -43,7 +62,9 @@ def plot_flight(result, *, path: str | Path | None = None) -> Figure:
     _cube_limits(ax3, np.vstack([result.reference[:, 0:3], result.state[:, 0:3]]))
     ax3.legend(loc="upper left")
 
-    ax = fig.add_subplot(grid[0, 1])
+
+def _position_panel(ax, result) -> None:
+    t = result.time
     for k, name in enumerate(("north", "east", "up")):
         sign = -1 if k == 2 else 1
         (line,) = ax.plot(t, sign * result.state[:, k], label=name)
@@ -51,11 +72,10 @@ def plot_flight(result, *, path: str | Path | None = None) -> Figure:
     ax.set_ylabel("position (m)")
     ax.legend(loc="best", fontsize=8)
 
-    ax = fig.add_subplot(grid[0, 2])
-    ax.plot(t, result.position_error * 1000)
-    ax.set_ylabel("position error (mm)")
 
-    ax = fig.add_subplot(grid[1, 1])
+def _attitude_panel(ax, result) -> None:
+    """Euler angles against the PID's attitude reference (the yaw reference otherwise)."""
+    t = result.time
     attitude_ref = result.internals.get("attitude_ref")
     for k, name in enumerate(("phi", "theta", "psi")):
         (line,) = ax.plot(t, np.degrees(result.state[:, 6 + k]), label=name)
@@ -69,7 +89,9 @@ def plot_flight(result, *, path: str | Path | None = None) -> Figure:
     ax.set_ylabel("attitude (deg)")
     ax.legend(loc="best", fontsize=8)
 
-    ax = fig.add_subplot(grid[1, 2])
+
+def _rates_panel(ax, result) -> None:
+    t = result.time
     rate_ref = result.internals.get("rate_ref")
     for k, name in enumerate(("p", "q", "r")):
         (line,) = ax.plot(t, result.state[:, 9 + k], label=name)
@@ -78,31 +100,24 @@ def plot_flight(result, *, path: str | Path | None = None) -> Figure:
     ax.set_ylabel("body rates (rad/s)")
     ax.legend(loc="best", fontsize=8)
 
-    ax = fig.add_subplot(grid[2, 0:2])
+
+def _rotor_speed_panel(ax, result) -> None:
     for i in range(result.n_rotors):
-        ax.plot(t, result.rotor_speed[:, i], lw=1, label=f"Omega_{i + 1}")
+        ax.plot(result.time, result.rotor_speed[:, i], lw=1, label=f"Omega_{i + 1}")
     if result.omega_max.size:
         ax.axhline(float(np.min(result.omega_max)), color="r", ls=":", label="Omega_max")
         ax.axhline(float(np.max(result.omega_min)), color="b", ls=":", label="Omega_min")
     ax.set_ylabel("rotor speed (rad/s)")
     ax.legend(loc="best", fontsize=7, ncol=4)
 
-    ax = fig.add_subplot(grid[2, 2])
+
+def _voltage_panel(ax, result) -> None:
     for i in range(result.n_rotors):
-        ax.plot(t, result.voltage[:, i], lw=1)
+        ax.plot(result.time, result.voltage[:, i], lw=1)
     if result.v_max.size:
         ax.axhline(float(np.min(result.v_max)), color="r", ls=":", label="v_max")
         ax.legend(loc="best", fontsize=8)
     ax.set_ylabel("voltage (V)")
-    for a in fig.axes[1:]:
-        a.grid(True, alpha=0.3)
-        if a.get_subplotspec().rowspan.stop == 3:
-            a.set_xlabel("time (s)")
-    fig.suptitle(f"{result.vehicle}: {result.controller} flight")
-    if path is not None:
-        kind = figure_format(path)
-        atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format=kind))
-    return fig
 
 
 #: Smallest half-width of the 3-D panel (m): a hover or a short step moves the vehicle by
