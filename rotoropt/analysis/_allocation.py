@@ -82,33 +82,14 @@ def allocate(
     """
     model = as_model(model, name="model")
     a = model.allocation
-    n = model.n_rotors
     requested = np.asarray(wrench, dtype=float).reshape(4)
     if not np.all(np.isfinite(requested)):
         raise AllocationError(f"wrench {requested.tolist()} is not finite")
-    lower = np.broadcast_to(np.asarray(omega_min, dtype=float), (n,)) ** 2
-    upper = (
-        np.broadcast_to(
-            model.omega_max if omega_max is None else np.asarray(omega_max, dtype=float), (n,)
-        )
-        ** 2
-    )
-    if np.any(lower > upper):
-        raise AllocationError(f"omega_min {np.sqrt(lower)} exceeds omega_max {np.sqrt(upper)}")
+    lower, upper = _squared_bounds(model, omega_min, omega_max)
     w = 1 / np.linalg.norm(a, axis=1) if weights is None else np.asarray(weights, dtype=float)
     squared = np.linalg.pinv(a) @ requested
     if np.any(squared < lower) or np.any(squared > upper):
-        from scipy.optimize import lsq_linear  # imported here: ~0.5 s, only for this case
-
-        scaled_a, scaled_d = w[:, None] * a, w * requested
-        # A tiny pull towards the middle of the box makes the solution unique for n > 4
-        # without moving it measurably (1e-9 of the scaled residual).
-        reg = 1e-9 * np.linalg.norm(scaled_a)
-        middle = (lower + upper) / 2
-        stacked_a = np.vstack([scaled_a, reg * np.eye(n)])
-        stacked_d = np.concatenate([scaled_d, reg * middle])
-        solution = lsq_linear(stacked_a, stacked_d, bounds=(lower, upper), method="bvls")
-        squared = np.clip(solution.x, lower, upper)
+        squared = _bounded_least_squares(a, requested, w, lower, upper)
     omega = np.sqrt(squared)
     span = np.maximum(upper - lower, 1.0)
     return Allocation(
@@ -118,6 +99,38 @@ def allocate(
         at_lower=squared <= lower + 1e-9 * span,
         at_upper=squared >= upper - 1e-9 * span,
     )
+
+
+def _squared_bounds(model: Model, omega_min, omega_max) -> tuple[np.ndarray, np.ndarray]:
+    """The speed limits as (n,) bounds on Omega^2, (rad/s)^2."""
+    n = model.n_rotors
+    lower = np.broadcast_to(np.asarray(omega_min, dtype=float), (n,)) ** 2
+    upper = (
+        np.broadcast_to(
+            model.omega_max if omega_max is None else np.asarray(omega_max, dtype=float), (n,)
+        )
+        ** 2
+    )
+    if np.any(lower > upper):
+        raise AllocationError(f"omega_min {np.sqrt(lower)} exceeds omega_max {np.sqrt(upper)}")
+    return lower, upper
+
+
+def _bounded_least_squares(a, requested, w, lower, upper) -> np.ndarray:
+    """Omega^2 minimising ``|w (A Omega^2 - D)|`` within ``[lower, upper]``."""
+    # Imported here: scipy.optimize is slow to import and only this case needs it.
+    from scipy.optimize import lsq_linear
+
+    n = a.shape[1]
+    scaled_a, scaled_d = w[:, None] * a, w * requested
+    # A tiny pull towards the middle of the box makes the solution unique for n > 4
+    # without moving it measurably (1e-9 of the scaled residual).
+    reg = 1e-9 * np.linalg.norm(scaled_a)
+    middle = (lower + upper) / 2
+    stacked_a = np.vstack([scaled_a, reg * np.eye(n)])
+    stacked_d = np.concatenate([scaled_d, reg * middle])
+    solution = lsq_linear(stacked_a, stacked_d, bounds=(lower, upper), method="bvls")
+    return np.clip(solution.x, lower, upper)
 
 
 def hover_rotor_speeds(model: Model) -> np.ndarray:

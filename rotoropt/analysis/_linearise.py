@@ -78,17 +78,7 @@ def linearize(
         rates); the message gives ``|x_dot|`` and the state that moves most.
     """
     model = as_model(vehicle_or_model)
-    if discrete_dt is not None and not (
-        isinstance(discrete_dt, int | float) and math.isfinite(discrete_dt) and discrete_dt > 0
-    ):
-        raise ValueError(
-            f"discrete_dt = {discrete_dt!r}: the sample time must be a positive time (s)"
-        )
-    if trim.rotor_speed.shape != (model.n_rotors,):
-        raise ValueError(
-            f"trim has {trim.rotor_speed.shape[0]} rotor speeds; {model.vehicle.name} has "
-            f"{model.n_rotors} rotors"
-        )
+    _check_arguments(model, trim, discrete_dt)
     a, b, state_names, input_names, rate = _jacobians(model, trim, inputs)
     _check_equilibrium(model, trim, rate, state_names)
     n_x = a.shape[0]
@@ -105,6 +95,20 @@ def linearize(
     if discrete_dt is None:
         return system
     return control.c2d(system, float(discrete_dt), method="zoh", name=system.name)
+
+
+def _check_arguments(model: Model, trim: Trim, discrete_dt) -> None:
+    if discrete_dt is not None and not (
+        isinstance(discrete_dt, int | float) and math.isfinite(discrete_dt) and discrete_dt > 0
+    ):
+        raise ValueError(
+            f"discrete_dt = {discrete_dt!r}: the sample time must be a positive time (s)"
+        )
+    if trim.rotor_speed.shape != (model.n_rotors,):
+        raise ValueError(
+            f"trim has {trim.rotor_speed.shape[0]} rotor speeds; {model.vehicle.name} has "
+            f"{model.n_rotors} rotors"
+        )
 
 
 def _jacobians(model: Model, trim: Trim, inputs: str):
