@@ -315,17 +315,11 @@ def inner_update(
     rp_saturated = mix.roll_pitch_scale < 1 - 1e-9
     yaw_saturated = mix.yaw_scale < 1 - 1e-9
     new_integral = _rate_integral(integral, increment, angular_acc, rp_saturated, yaw_saturated, g)
-    excess = mix.thrust - thrust
-    tolerance = 1e-9 * (ca.fabs(thrust) + 1e-9)
-    thrust_flag = ca.if_else(excess > tolerance, 1, ca.if_else(excess < -tolerance, -1, 0))
-    saturation = ca.vertcat(
-        ca.if_else(rp_saturated, 1, 0), thrust_flag, ca.if_else(yaw_saturated, 1, 0)
+    saturation, saturated = _saturation_flags(
+        mix.thrust - thrust, thrust, rp_saturated, yaw_saturated
     )
     new_state = ca.vertcat(
         state[: sl["rate_int"].start], new_integral, rates, dfilt, saturation, omega_cmd
-    )
-    saturated = ca.if_else(
-        ca.logic_or(ca.logic_or(rp_saturated, yaw_saturated), thrust_flag != 0), 1, 0
     )
     return InnerOutput(
         state=new_state,
@@ -371,6 +365,20 @@ def _rate_integral(integral, increment, angular_acc, rp_saturated, yaw_saturated
         _clamp_integrator(integral[0:2], increment[0:2], out[0:2], g["int_limit_rp"]),
         _clamp_integrator(integral[2], increment[2], out[2], g["int_limit_yaw"]),
     )
+
+
+def _saturation_flags(excess, thrust, rp_saturated, yaw_saturated):
+    """The allocation's saturation as the controller state keeps it for the outer loop's
+    anti-windup, ``(roll/pitch, sign of the thrust excess, yaw)``, and as one 0/1 flag."""
+    tolerance = 1e-9 * (ca.fabs(thrust) + 1e-9)
+    thrust_flag = ca.if_else(excess > tolerance, 1, ca.if_else(excess < -tolerance, -1, 0))
+    saturation = ca.vertcat(
+        ca.if_else(rp_saturated, 1, 0), thrust_flag, ca.if_else(yaw_saturated, 1, 0)
+    )
+    saturated = ca.if_else(
+        ca.logic_or(ca.logic_or(rp_saturated, yaw_saturated), thrust_flag != 0), 1, 0
+    )
+    return saturation, saturated
 
 
 def speed_loop_voltage(omega_cmd, omega, gain, hold_voltage, slope, v_max):

@@ -22,6 +22,7 @@ from rotoropt.model._simulate import (
 from rotoropt.physics._rigid_body import N_BODY_STATES
 from rotoropt.pid._gains import PidGains
 from rotoropt.pid._law import INTERNAL_NAMES
+from rotoropt.sim._python_loop import fly_python
 from rotoropt.sim._results import FlightResult
 from rotoropt.sim._setup import (
     CHUNK_SECONDS,
@@ -133,8 +134,6 @@ def fly(
         return _fly_pid(
             model, reference, gains, disturbances, duration, dt, motors, x0, compiled, integrator
         )
-    from rotoropt.sim._python_loop import fly_python
-
     arguments = (gains, disturbances, duration, dt, motors, x0, compiled, integrator)
     return fly_python(model, reference, controller, *arguments)
 
