@@ -23,12 +23,19 @@ import osqp
 import scipy.sparse as sp
 
 import rotoropt
-from rotoropt.mpc._osqp_call import report, solver_output_to_log
-from rotoropt.mpc._qp import QpAnswer  # the QP answer the MPC's bookkeeping reads
+from rotoropt.model import N_BODY_STATES, ROTOR_SPEEDS
+from rotoropt.mpc import CondensedQp, QpAnswer
 
 __all__ = ["SparseOsqpMpc", "TinyMpcMpc"]
 
 _INFINITY = 1e30
+# OSQP statuses whose iterate may be applied, as the MPC's own OSQP route reads them.
+_USABLE = {
+    osqp.SolverStatus.OSQP_SOLVED,
+    osqp.SolverStatus.OSQP_SOLVED_INACCURATE,
+    osqp.SolverStatus.OSQP_MAX_ITER_REACHED,
+    osqp.SolverStatus.OSQP_TIME_LIMIT_REACHED,
+}
 
 
 def _shift(offset: int, width: int, count: int) -> np.ndarray:
@@ -42,26 +49,39 @@ class SparseOsqpMpc(rotoropt.LinearMpc):
     def __init__(self, *args, **kwargs) -> None:
         kwargs.setdefault("solver", "osqp")
         super().__init__(*args, **kwargs)
-        self._sparse_setup()
+        self._sparse = _SparseQp(self.qp, self.config)
 
-    def _sparse_setup(self) -> None:
-        hover, cfg = self.hover, self.config
-        horizon, n, nx = cfg.horizon, self.n_rotors, self.n_states
+    def reset(self, *args, **kwargs) -> None:
+        super().reset(*args, **kwargs)
+        if hasattr(self, "_sparse"):
+            self._sparse.reset()
+
+    def solve_qp(self, z: np.ndarray) -> QpAnswer:
+        return self._sparse.solve(*self.qp.split(z))
+
+
+class _SparseQp:
+    """The condensed QP ``qp`` with the states kept as variables and the dynamics as
+    equality rows, set up once in OSQP with the MPC's settings."""
+
+    def __init__(self, qp: CondensedQp, cfg: rotoropt.mpc.MpcConfig) -> None:
+        self.qp = qp
+        horizon, (nx, n) = qp.horizon, qp.b.shape
         n_x, n_u, n_s = nx * horizon, n * horizon, horizon
         self._sizes = (n_x, n_u, n_s)
-        q_bar = sp.block_diag([self._q_stage] * (horizon - 1) + [self.terminal])
+        q_bar = sp.block_diag([qp.stage_weight] * (horizon - 1) + [qp.terminal_weight])
         r_bar = cfg.weights.input * sp.identity(n_u)
         hessian = sp.block_diag([q_bar, r_bar, cfg.weights.slack * sp.identity(n_s)], "csc")
         # Dynamics x_{k+1} - A x_k - B u_k = E d (x_0 on the right-hand side of row 0).
-        shift = sp.kron(sp.eye(horizon, k=-1), hover.a)
+        shift = sp.kron(sp.eye(horizon, k=-1), qp.a)
         dynamics = sp.hstack(
             [
                 sp.identity(n_x) - shift,
-                -sp.kron(sp.identity(horizon), hover.b),
+                -sp.kron(sp.identity(horizon), qp.b),
                 sp.csc_matrix((n_x, n_s)),
             ]
         )
-        c = cfg.soft_matrix(nx) / self._soft_limits[:, None]
+        c = qp.soft_matrix / qp.soft_limits[:, None]
         soft = sp.kron(sp.identity(horizon), c)
         spread = sp.kron(sp.identity(horizon), np.ones((len(c), 1)))
         zeros_u = sp.csc_matrix((soft.shape[0], n_u))
@@ -73,39 +93,39 @@ class SparseOsqpMpc(rotoropt.LinearMpc):
         ]
         n_c = soft.shape[0]
         volt_low = volt_high = np.zeros(0)
-        if hover.lag is not None:
-            a_c, a_s, low, high = hover.lag.voltage_rows()
+        if qp.voltage_slopes is not None:
+            a_c, a_s = qp.voltage_slopes
             # v_k = a_c u_k + a_s s_k: s_0 measured (in the bounds), s_k of x_k (k >= 1).
             pick = sp.kron(
-                sp.eye(horizon, k=-1), sp.hstack([sp.csc_matrix((n, 12)), sp.diags(a_s)])
+                sp.eye(horizon, k=-1),
+                sp.hstack([sp.csc_matrix((n, N_BODY_STATES)), sp.diags(a_s)]),
             )
             blocks.append(
                 sp.hstack(
                     [pick, sp.kron(sp.identity(horizon), sp.diags(a_c)), sp.csc_matrix((n_u, n_s))]
                 )
             )
-            volt_low, volt_high = np.tile(low, horizon), np.tile(high, horizon)
+            volt_low, volt_high = qp.voltage_bounds
         blocks.append(
             sp.hstack([sp.csc_matrix((n_u, n_x)), sp.identity(n_u), sp.csc_matrix((n_u, n_s))])
         )
         matrix = sp.vstack(blocks, format="csc")
         inf, one = np.full(n_c, _INFINITY), np.ones(n_c)
-        box_low, box_high = np.tile(self._s_low, horizon), np.tile(self._s_high, horizon)
+        box_low, box_high = (np.tile(bound, horizon) for bound in qp.box)
         self._low = np.concatenate([np.zeros(n_x), -inf, -one, np.zeros(n_s), volt_low, box_low])
         self._high = np.concatenate(
             [np.zeros(n_x), one, inf, np.full(n_s, _INFINITY), volt_high, box_high]
         )
-        self._volt_bounds_sparse = (volt_low, volt_high)
+        self._volt_bounds = (volt_low, volt_high)
         self._q = np.concatenate([np.zeros(n_x + n_u), np.full(n_s, cfg.weights.slack_linear)])
         self._q_bar, self._r_in = q_bar.tocsr(), cfg.weights.input
         settings = cfg.osqp_settings(check_termination=1)
         settings.update(adaptive_rho=True, adaptive_rho_interval=50)
-        self._sparse = osqp.OSQP()
-        with solver_output_to_log():
-            self._sparse.setup(
-                sp.triu(hessian, format="csc"), self._q, matrix, self._low, self._high, **settings
-            )
-        self._core = self._sparse._solver
+        self._solver = osqp.OSQP()
+        self._solver.setup(
+            sp.triu(hessian, format="csc"), self._q, matrix, self._low, self._high, **settings
+        )
+        self._core = self._solver._solver
         n_v = len(volt_low)
         self._rows = (n_x, n_c, n_s, n_v)
         self._shift_x = np.concatenate(
@@ -123,47 +143,43 @@ class SparseOsqpMpc(rotoropt.LinearMpc):
         self._shift_y = np.concatenate(pieces)
         self._y0 = np.zeros(len(self._low))
         self._y0[n_x + 2 * n_c : n_x + 2 * n_c + n_s] = -cfg.weights.slack_linear
-        self._warm_sparse = (np.zeros(len(self._q)), self._y0)
+        self.reset()
 
-    def reset(self, *args, **kwargs) -> None:
-        super().reset(*args, **kwargs)
-        if hasattr(self, "_sparse"):
-            self._warm_sparse = (np.zeros(len(self._q)), self._y0)
+    def reset(self) -> None:
+        """Cold start: zero plan, the L1 weight on the slack bounds' duals."""
+        self._warm = (np.zeros(len(self._q)), self._y0)
 
-    def _solve_qp(self, z: np.ndarray) -> QpAnswer:
-        hover, horizon, n, nx = self.hover, self.config.horizon, self.n_rotors, self.n_states
-        n_x, n_u, n_s = self._sizes
-        x0, d = z[:nx], z[nx : nx + 6]
-        x_ref, s_ref = z[nx + 6 : nx + 6 + n_x], z[nx + 6 + n_x :]
-        self._q[:n_x] = -(self._q_bar @ x_ref)
-        self._q[n_x : n_x + n_u] = -self._r_in * s_ref
-        rhs = np.tile(hover.e @ d, horizon)
-        rhs[:nx] += hover.a @ x0
+    def solve(self, x0, d, x_ref, s_ref) -> QpAnswer:
+        """The answer for one step's parts of ``z`` (:meth:`CondensedQp.split`)."""
+        qp, (n_x, n_u, n_s) = self.qp, self._sizes
+        horizon, n = s_ref.shape
+        self._q[:n_x] = -(self._q_bar @ x_ref.ravel())
+        self._q[n_x : n_x + n_u] = -self._r_in * s_ref.ravel()
+        rhs = np.tile(qp.e @ d, horizon)
+        rhs[: len(x0)] += qp.a @ x0
         self._low[:n_x] = self._high[:n_x] = rhs
         _, n_c, _, n_v = self._rows
         if n_v:
             v0 = n_x + 2 * n_c + n_s
-            a_s = hover.lag.voltage_rows()[1]
-            self._low[v0 : v0 + n] = self._volt_bounds_sparse[0][:n] - a_s * x0[12:]
-            self._high[v0 : v0 + n] = self._volt_bounds_sparse[1][:n] - a_s * x0[12:]
-        with solver_output_to_log():
-            self._core.update_data_vec(q=self._q, l=self._low, u=self._high)
-            self._core.warm_start(*self._warm_sparse)
-            self._core.solve()
+            a_s = qp.voltage_slopes[1]
+            self._low[v0 : v0 + n] = self._volt_bounds[0][:n] - a_s * x0[ROTOR_SPEEDS]
+            self._high[v0 : v0 + n] = self._volt_bounds[1][:n] - a_s * x0[ROTOR_SPEEDS]
+        self._core.update_data_vec(q=self._q, l=self._low, u=self._high)
+        self._core.warm_start(*self._warm)
+        self._core.solve()
         info, x, y = self._core.info, self._core.solution.x, self._core.solution.y
-        solved = report(info, None)
         plan = None
-        if solved.usable and np.isfinite(x).all():
-            self._warm_sparse = (x[self._shift_x], y[self._shift_y])
+        if info.status_val in _USABLE and np.isfinite(x).all():
+            self._warm = (x[self._shift_x], y[self._shift_y])
             plan = x[n_x : n_x + n_u].reshape(horizon, n).copy()
         return QpAnswer(
             plan=plan,
             sigma=np.zeros(n_s) if plan is None else np.maximum(x[n_x + n_u :], 0),
-            status=solved.status,
-            capped=plan is not None and solved.iteration_limited,
+            status=str(info.status),
+            capped=plan is not None and info.status_val == osqp.SolverStatus.OSQP_MAX_ITER_REACHED,
             time_limited=False,
-            iterations=solved.iterations,
-            residual=solved.residual,
+            iterations=int(info.iter),
+            residual=float(info.prim_res),
         )
 
 
@@ -180,14 +196,14 @@ class TinyMpcMpc(rotoropt.LinearMpc):
         self._tiny = tinympc.TinyMPC()
         # N knot points: states x_0..x_N, commands u_0..u_{N-1}, as this MPC's horizon.
         self._tiny.setup(
-            self.hover.a,
-            self.hover.b,
-            self._q_stage,
-            self._r_stage,
+            self.qp.a,
+            self.qp.b,
+            self.qp.stage_weight,
+            self.qp.input_weight,
             horizon + 1,
             rho=rho,
-            u_min=self._s_low,
-            u_max=self._s_high,
+            u_min=self.qp.box[0],
+            u_max=self.qp.box[1],
             max_iter=cfg.max_iter,
             abs_pri_tol=cfg.tolerance,
             abs_dua_tol=cfg.tolerance,
@@ -196,12 +212,12 @@ class TinyMpcMpc(rotoropt.LinearMpc):
         self._x_ref = np.zeros((self.n_states, horizon + 1), order="F")
         self._u_ref = np.zeros((n, horizon), order="F")
 
-    def _solve_qp(self, z: np.ndarray) -> QpAnswer:
-        horizon, n, nx = self.config.horizon, self.n_rotors, self.n_states
-        x0 = z[:nx]
+    def solve_qp(self, z: np.ndarray) -> QpAnswer:
+        horizon, n = self.config.horizon, self.n_rotors
+        x0, _, x_ref, s_ref = self.qp.split(z)
         self._x_ref[:, 0] = x0
-        self._x_ref[:, 1:] = z[nx + 6 : nx + 6 + nx * horizon].reshape(horizon, nx).T
-        self._u_ref[:] = z[nx + 6 + nx * horizon :].reshape(horizon, n).T
+        self._x_ref[:, 1:] = x_ref.T
+        self._u_ref[:] = s_ref.T
         self._tiny.set_x0(x0)
         self._tiny.set_x_ref(self._x_ref)
         self._tiny.set_u_ref(self._u_ref)

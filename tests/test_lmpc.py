@@ -92,7 +92,7 @@ def test_unconstrained_solution_is_the_lqr(crazyflie):
     error = np.concatenate([position, velocity, x[6:12], np.zeros(4)])
     expected = -gain @ error
     # The rotor box is inactive (strictly inside), so the QP is unconstrained.
-    assert np.all((step.inputs > mpc._s_low + 0.1) & (step.inputs < mpc._s_high - 0.1))
+    assert np.all((step.inputs > mpc.qp.box[0] + 0.1) & (step.inputs < mpc.qp.box[1] - 0.1))
     a_c, a_s, low, high = hover.lag.voltage_rows()
     rotor = np.vstack([np.zeros(4), mpc.prediction(step)[:-1, 12:]])
     volts = a_c * step.inputs + a_s * rotor
@@ -155,8 +155,8 @@ def test_constraints_hold_in_closed_loop(crazyflie):
         assert np.all(step.slack >= 0)
         # The plan meets the rotor box to the same residual.
         margin = step.residual + 1e-12
-        assert np.all(step.inputs >= mpc._s_low - margin)
-        assert np.all(step.inputs <= mpc._s_high + margin)
+        assert np.all(step.inputs >= mpc.qp.box[0] - margin)
+        assert np.all(step.inputs <= mpc.qp.box[1] + margin)
         # And the speed loop's voltage rows (in volts: scaled by |a_c| ~ 20 V).
         rotor = np.vstack([step.x0[12:], mpc.prediction(step)[:-1, 12:]])
         volts = a_c * step.inputs + a_s * rotor
@@ -180,7 +180,7 @@ def test_solver_failure_applies_shifted_plan(crazyflie):
     assert np.all(np.isfinite(step.omega))
     assert mpc.statistics().iteration_limited == 1
     # A genuine failure (NaN data) falls back to the shifted plan and is recorded.
-    before = mpc._plan.copy()
+    before = step.inputs.copy()
     bad = x.copy()
     bad[3] = np.nan
     step = mpc.solve(bad, np.zeros((21, 11)))

@@ -128,8 +128,9 @@ def test_ltv_prediction_is_the_models_simulation_of_the_plan(crazyflie):
         simulated.append(np.asarray(state).ravel())
     simulated = np.array(simulated)[:, 0:3]
     gap = np.max(np.abs(predicted[:, 0:3] - simulated))
-    free = mpc._phi @ step.x0 + mpc._psi @ step.disturbance
-    hover = (free + mpc._gamma @ step.inputs.ravel()).reshape(predicted.shape)
+    qp = mpc.qp
+    free = qp.phi @ step.x0 + qp.psi @ step.disturbance
+    hover = (free + qp.gamma @ step.inputs.ravel()).reshape(predicted.shape)
     hover_gap = np.max(np.abs(hover[:, 0:3] - simulated))
     assert gap < 1e-6 and hover_gap > 1e-3
 

@@ -18,7 +18,7 @@ def hexa_mpc(models):
 
 
 def _box(mpc):
-    return mpc._s_low, mpc._s_high
+    return mpc.qp.box
 
 
 def test_healthy_plan_is_the_hover_model(hexa_mpc):
@@ -40,7 +40,7 @@ def test_hexacopter_failure_stops_the_opposite_rotor(hexa_mpc):
     np.testing.assert_allclose(hover_inputs, [-1.0, 0.5, 0.5, -1.0, 0.5, 0.5], atol=1e-9)
     # ... and the hover stays level (roll and pitch references zero).
     np.testing.assert_allclose(plan.feedforward[:2] @ -plan.offset, [0.0, 0.0], atol=1e-9)
-    assert plan.high[0] == plan.low[0] == -1.0 and plan.high[1] == hexa_mpc._s_high[1]
+    assert plan.high[0] == plan.low[0] == -1.0 and plan.high[1] == hexa_mpc.qp.box[1][1]
     assert not plan.yaw_authority
 
 

@@ -5,6 +5,7 @@ import math
 import numpy as np
 import scipy.sparse as sp
 
+from rotoropt.model import ROTOR_SPEEDS
 from rotoropt.mpc._condense import sparsify
 from rotoropt.mpc._config import MpcConfig
 from rotoropt.mpc._linear import LinearMpc
@@ -23,15 +24,10 @@ def test_pruned_rows_give_the_full_rows_solution(models):
     x[0:3] = (1.0, -0.5, 0.3)
     step = mpc.solve(x, np.zeros((config.horizon + 1, 11)))
     assert step.status == "solved"
-    qp = mpc._qp
+    qp = mpc._osqp
     # The limits bind: the plan uses slack or reaches a voltage row or the rotor box.
     assert np.max(step.slack) > 1e-3 or step.iterations > 100
-    full = np.vstack(
-        [
-            mpc._soft_scale[:, None] * (mpc._soft @ mpc._gamma),
-            mpc._volt_matrix,
-        ]
-    )
+    full = np.vstack([mpc.qp.soft, mpc.qp.voltage])
     n_u, n_c, n_s, n_v = qp.sizes
     kept = qp.matrix.toarray()
     pruned = np.vstack([kept[:n_c, :n_u], kept[2 * n_c + n_s : 2 * n_c + n_s + n_v, :n_u]])
@@ -58,7 +54,7 @@ def test_warm_start_is_the_shifted_answer(models):
     x = np.zeros(12)
     x[0] = 0.2
     mpc.solve(x, np.zeros((21, 11)))
-    qp = mpc._qp
+    qp = mpc._osqp
     solution = qp._core.solution
     n_u, n_c, n_s, n_v = qp.sizes
     warm_x, warm_y = qp._warm
@@ -100,3 +96,40 @@ def test_sparsify_drops_entries_relative_to_their_row():
     whole = sparsify(m, 1e-4, rows=False).toarray()
     np.testing.assert_array_equal(whole, [[1.0, 0, 0.5], [1e-3, 0, 0]])
     assert sparsify(np.zeros((0, 3)), 1e-9).shape == (0, 3)
+
+
+def test_condensed_qp_is_the_cost_and_rows_of_the_predicted_states(models):
+    """``LinearMpc.qp`` against the state-space route: for a random plan and step vector
+    the predicted states ``X = Phi x0 + Gamma S + Psi d`` give the cost change, the soft
+    rows ``c_j x_k / limit_j`` and the voltage rows ``a_c s_c,k + a_s s_k`` that the
+    condensed matrices give (round-off only: 1e-9 relative)."""
+    mpc = LinearMpc(models("crazyflie"), compiled=False)
+    qp, horizon, n, nx = mpc.qp, mpc.config.horizon, mpc.n_rotors, mpc.n_states
+    assert qp.horizon == horizon
+    assert qp.hessian.shape == (n * horizon,) * 2 and qp.gamma.shape == (nx * horizon, n * horizon)
+    rng = np.random.default_rng(3)
+    z = rng.normal(size=qp.gradient.shape[1])
+    x0, d, x_ref, s_ref = qp.split(z)
+    assert x0.shape == (nx,) and d.shape == (6,)
+    assert x_ref.shape == (horizon, nx) and s_ref.shape == (horizon, n)
+    plan = rng.normal(scale=0.1, size=n * horizon)
+
+    def cost(s):
+        x = (qp.phi @ x0 + qp.gamma @ s + qp.psi @ d).reshape(horizon, nx) - x_ref
+        weights = [qp.stage_weight] * (horizon - 1) + [qp.terminal_weight]
+        u = s.reshape(horizon, n) - s_ref
+        return 0.5 * sum(e @ w @ e for e, w in zip(x, weights, strict=True)) + 0.5 * np.sum(
+            u @ qp.input_weight * u
+        )
+
+    condensed = 0.5 * plan @ qp.hessian @ plan + (qp.gradient @ z) @ plan
+    np.testing.assert_allclose(cost(plan) - cost(np.zeros_like(plan)), condensed, rtol=1e-9)
+    states = (qp.phi @ x0 + qp.gamma @ plan + qp.psi @ d).reshape(horizon, nx)
+    values = np.concatenate([qp.soft, qp.voltage]) @ plan + qp.free @ z[: nx + 6]
+    n_c = len(qp.soft)
+    soft = (states @ qp.soft_matrix.T / qp.soft_limits).ravel()
+    np.testing.assert_allclose(values[:n_c], soft, rtol=1e-9, atol=1e-9 * np.max(np.abs(soft)))
+    a_c, a_s = qp.voltage_slopes
+    rotors = np.vstack([x0[ROTOR_SPEEDS], states[:-1, ROTOR_SPEEDS]])
+    volts = (a_c * plan.reshape(horizon, n) + a_s * rotors).ravel()
+    np.testing.assert_allclose(values[n_c:], volts, rtol=1e-9, atol=1e-9 * np.max(np.abs(volts)))

@@ -28,8 +28,8 @@ import numpy as np
 
 from rotoropt.analysis._linearise import linearize
 from rotoropt.analysis._trim import Trim
+from rotoropt.model import N_BODY_STATES, ROTOR_SPEEDS
 from rotoropt.model._model import Model
-from rotoropt.physics._rigid_body import N_BODY_STATES
 
 __all__ = ["ActuatorLag", "actuator_lag", "speed_loop_gain"]
 
@@ -105,7 +105,7 @@ def actuator_lag(
     n = model.n_rotors
     motors = linearize(model, trim, inputs="voltage")
     # The rotor-speed rows of the motor linearisation: dOmega_i/dt = -Omega_i / tau_i + ...
-    poles = np.diag(np.asarray(motors.A)[N_BODY_STATES:, N_BODY_STATES:])
+    poles = np.diag(np.asarray(motors.A)[ROTOR_SPEEDS, ROTOR_SPEEDS])
     if not np.all(poles < 0):
         raise ValueError(f"{model.vehicle.name}: motor poles {poles} are not all stable")
     tau = -1.0 / poles

@@ -19,19 +19,27 @@ import numpy as np
 
 from rotoropt.analysis._linearise import linearize
 from rotoropt.analysis._trim import trim
+from rotoropt.model import (
+    N_BODY_STATES,
+    PHI,
+    PSI,
+    RATES,
+    ROTOR_SPEEDS,
+    THETA,
+    VELOCITY,
+)
 from rotoropt.model._model import Model
 from rotoropt.mpc._actuator import actuator_lag
 from rotoropt.mpc._preview import ReferencePreview as ReferencePreview
 from rotoropt.mpc._records import MpcStatistics as MpcStatistics
 from rotoropt.mpc._records import statistics as statistics
 from rotoropt.physics._frames import rot_z, rotation_inertial_from_body, wrap_angle
-from rotoropt.physics._rigid_body import N_BODY_STATES, RATES, ROTOR_SPEEDS, VELOCITY
 
 __all__ = ["MpcConfig", "MpcStatistics", "MpcWeights", "ReferencePreview"]
 
 # Rows of the 12-state vector where an unknown constant acceleration can enter the
 # disturbance model: body accelerations (u, v, w) and angular accelerations (p, q, r).
-DISTURBANCE_ROWS = (3, 4, 5, 9, 10, 11)
+DISTURBANCE_ROWS = (*range(N_BODY_STATES)[VELOCITY], *range(N_BODY_STATES)[RATES])
 
 
 @dataclass(frozen=True)
@@ -66,7 +74,7 @@ class MpcWeights:
 
     def __post_init__(self) -> None:
         values = [*self.position, *self.velocity, *self.attitude, *self.rates]
-        if len(values) != 12 or not all(math.isfinite(v) and v >= 0 for v in values):
+        if len(values) != N_BODY_STATES or not all(math.isfinite(v) and v >= 0 for v in values):
             raise ValueError(f"state weights must be 12 finite numbers >= 0, got {values!r}")
         if not (math.isfinite(self.input) and self.input > 0):
             raise ValueError(f"input weight must be finite and > 0, got {self.input!r}")
@@ -205,8 +213,8 @@ class MpcConfig:
         """The soft rows (7, n_states) on a state in heading coordinates: the tilt faces
         on roll and pitch (:meth:`tilt_faces`) and the three velocities."""
         c = np.zeros((7, n_states))
-        c[:4, 6:8] = self.tilt_faces()
-        c[4:, 3:6] = np.eye(3)
+        c[:4, [PHI, THETA]] = self.tilt_faces()
+        c[4:, VELOCITY] = np.eye(3)
         return c
 
 
@@ -266,9 +274,9 @@ class HoverModel:
         # Attitude and inputs that give a wanted acceleration and no angular
         # acceleration on the continuous linear model: [phi, theta, s] = M @ [acc - ...; 0].
         rows = list(DISTURBANCE_ROWS)
-        lhs = np.hstack([self.a_cont[rows][:, [6, 7]], self.b_cont[rows]])
+        lhs = np.hstack([self.a_cont[rows][:, [PHI, THETA]], self.b_cont[rows]])
         self.feedforward = np.linalg.pinv(lhs)
-        self.drag = self.a_cont[rows][:, 3:6]
+        self.drag = self.a_cont[rows][:, VELOCITY]
 
     def input_bounds(self, omega_min: float) -> tuple[np.ndarray, np.ndarray]:
         """Box on ``s`` (n,) from ``[omega_min, omega_max]``."""
@@ -301,7 +309,7 @@ class HoverModel:
             disturbance included); body rates from the attitude differences.
         """
         n_rows = rows.shape[0]
-        psi = state[8]
+        psi = state[PSI]
         rot = rot_z(psi)[:2, :2]
         x0 = heading_state(state)
         position = ca.horzcat(
@@ -361,5 +369,5 @@ def heading_state(state):
     in the heading frame, ``Rz(psi) R_bn v_b = R_bn(phi, theta, 0) v_b``, so that the
     position rate is exactly the velocity state (body velocities differ from it at
     second order in the tilt, which biases the height on a steady curve)."""
-    velocity = rotation_inertial_from_body(state[6], state[7], 0) @ state[VELOCITY]
-    return ca.vertcat(ca.DM.zeros(3, 1), velocity, state[6:8], 0, state[RATES])
+    velocity = rotation_inertial_from_body(state[PHI], state[THETA], 0) @ state[VELOCITY]
+    return ca.vertcat(ca.DM.zeros(3, 1), velocity, state[PHI:PSI], 0, state[RATES])

@@ -24,6 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rotoropt.model import PHI, THETA
+
 __all__ = ["FAILED_BELOW", "HealthPlan", "health_plan"]
 
 FAILED_BELOW = 0.01
@@ -75,7 +77,7 @@ def health_plan(hover, health, box: tuple[np.ndarray, np.ndarray]) -> HealthPlan
     rows = list(DISTURBANCE_ROWS)
     b = hover.b_cont[rows]
     healthy = np.flatnonzero(~failed)
-    solution = np.linalg.pinv(np.hstack([hover.a_cont[rows][:, [6, 7]], b[:, healthy]]))
+    solution = np.linalg.pinv(np.hstack([hover.a_cont[rows][:, [PHI, THETA]], b[:, healthy]]))
     feedforward = np.zeros((2 + n, 6))
     feedforward[:2] = solution[:2]
     feedforward[2 + healthy] = solution[2:]

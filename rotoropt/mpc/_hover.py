@@ -1,5 +1,6 @@
-"""What the MPCs take from their hover model besides the dynamics: the terminal weight,
-the checked input box and the measured rotor states (:class:`~rotoropt.mpc._config.HoverModel`).
+"""What the MPCs take from their hover model besides the dynamics: the stage and terminal
+weights, the checked input box and the measured rotor states (the hover model is
+:class:`~rotoropt.mpc._config.HoverModel`).
 """
 
 from __future__ import annotations
@@ -7,18 +8,23 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 
-from rotoropt.physics._rigid_body import N_BODY_STATES
+from rotoropt.model import N_BODY_STATES, ROTOR_SPEEDS
 
-__all__ = ["input_box", "measured_rotor_states", "terminal_weight"]
+__all__ = ["input_box", "measured_rotor_states", "stage_weights", "terminal_weight"]
+
+
+def stage_weights(hover, config) -> tuple[np.ndarray, np.ndarray]:
+    """``(Q, R)``: ``config``'s state weight (nx, nx), none on the rotor states, and its
+    input weight (n, n) for ``hover``'s state and inputs."""
+    extra = hover.n_states - N_BODY_STATES
+    q = scipy.linalg.block_diag(config.weights.state_matrix(), np.zeros((extra, extra)))
+    return q, config.weights.input * np.eye(hover.n_inputs)
 
 
 def terminal_weight(hover, config) -> np.ndarray:
     """The Riccati matrix (nx, nx) of the infinite-horizon LQR on ``hover``'s discrete model
-    with ``config``'s stage weights (none on the rotor states): the MPCs' terminal weight."""
-    extra = hover.n_states - N_BODY_STATES
-    q = scipy.linalg.block_diag(config.weights.state_matrix(), np.zeros((extra, extra)))
-    r = config.weights.input * np.eye(hover.n_inputs)
-    return scipy.linalg.solve_discrete_are(hover.a, hover.b, q, r)
+    with ``config``'s stage weights (:func:`stage_weights`): the MPCs' terminal weight."""
+    return scipy.linalg.solve_discrete_are(hover.a, hover.b, *stage_weights(hover, config))
 
 
 def input_box(hover, omega_min: float) -> tuple[np.ndarray, np.ndarray]:
@@ -44,10 +50,6 @@ def measured_rotor_states(hover, state: np.ndarray, previous: np.ndarray, low, h
     a (12 + n,) ``state``, else ``previous`` (the last command: exact for ideal actuators)."""
     n = hover.n_inputs
     measured = len(state) >= N_BODY_STATES + n
-    s = (
-        (state[N_BODY_STATES : N_BODY_STATES + n] / hover.omega_hover) ** 2 - 1.0
-        if measured
-        else previous
-    )
+    s = (state[ROTOR_SPEEDS][:n] / hover.omega_hover) ** 2 - 1.0 if measured else previous
     # minimum/maximum: the same as np.clip at a third of its call overhead per step.
     return np.minimum(np.maximum(s, low), high)

@@ -25,11 +25,15 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
+import scipy.linalg
 
+from rotoropt.model import N_BODY_STATES, PHI, POSITION, PSI, ROTOR_SPEEDS, THETA, VELOCITY
 from rotoropt.model._integrators import RK4, explicit_rk_step
 from rotoropt.mpc._nmpc_model import FLOOR, lag_step
+from rotoropt.mpc._problem import yaw_free_weights
+from rotoropt.mpc._qp import QpAnswer, condensed_osqp
+from rotoropt.mpc._unconstrained import check_rows, exact_answer
 from rotoropt.physics._frames import rotation_inertial_from_body
-from rotoropt.physics._rigid_body import N_BODY_STATES, PHI, PSI, ROTOR_SPEEDS, THETA, VELOCITY
 
 __all__ = ["LINEARISATIONS", "PlanProblem", "condense_ltv", "heading_step", "stage_function"]
 
@@ -59,9 +63,9 @@ def heading_step(model, hover, dt: float) -> ca.Function:
         step = lag_step(model, hover, dt, sym)
     x, s, d = sym.sym("x", hover.n_states), sym.sym("s", n), sym.sym("d", 6)
     body = rotation_inertial_from_body(x[PHI], x[THETA], x[PSI]).T @ x[VELOCITY]
-    after = step(ca.vertcat(x[0:3], body, x[6:]), s, d)
-    heading = rotation_inertial_from_body(after[6], after[7], after[8]) @ after[3:6]
-    moved = ca.vertcat(after[0:3], heading, after[6:])
+    after = step(ca.vertcat(x[POSITION], body, x[PHI:]), s, d)
+    heading = rotation_inertial_from_body(after[PHI], after[THETA], after[PSI]) @ after[VELOCITY]
+    moved = ca.vertcat(after[POSITION], heading, after[PHI:])
     return ca.Function("ltv_heading_step", [x, s, d], [moved], ["x", "s", "d"], ["x_next"])
 
 
@@ -94,38 +98,67 @@ class PlanProblem:
     ----------
     hover : HoverModel
         With or without the actuator lag.
-    horizon : int
-    soft : (7, nx) array
-        Soft rows on a state, divided by their limits.
-    weights : dict
-        ``yaw_authority -> (stage Q, terminal Q)`` (nx, nx) arrays; ``r`` the input
-        weight (scalar) is ``input_weight``.
-    input_weight : float
-    voltage : (a_c, a_s) arrays (n,), optional
-        The voltage rows' slopes (with the lag).
+    qp : CondensedQp
+        The hover QP: its weights, soft rows, voltage slopes and box serve the plan's QP.
+    config : MpcConfig
+        The slack weights and OSQP settings of the per-step QP.
     compiled : bool, optional
-        Compile the trajectory Function to C (see :func:`rotoropt._util.codegen.compiled_or_vm`).
+        Compile the stage Function to C (see :func:`rotoropt._util.codegen.compiled_or_vm`).
     """
 
-    def __init__(self, hover, horizon: int, soft, weights, input_weight: float, voltage,
-                 compiled: bool | None) -> None:  # fmt: skip
+    def __init__(self, hover, qp, config, compiled: bool | None) -> None:
         from rotoropt._util.codegen import compiled_or_vm
         from rotoropt._util.fast_call import BufferedFunction
 
-        self.horizon, self.n, self.nx = horizon, hover.n_inputs, hover.n_states
+        self.horizon, self.n, self.nx = qp.horizon, hover.n_inputs, hover.n_states
+        self.qp, self.config = qp, config
         step = heading_step(hover.model, hover, hover.dt)
         # The stage (about 2e5 SX instructions with the full rotor model) compiled on its
         # own and called N times: 0.12 ms a call; CasADi's mapaccum of the same compiled
         # stage took 6.4 ms for the 20 (same run), compiled as a whole 10.7 ms.
         function, self.compiled = compiled_or_vm(stage_function(step), compiled)
         self._stage = BufferedFunction(function)
-        self._soft = np.asarray(soft, dtype=float)
+        self._soft = qp.soft_matrix / qp.soft_limits[:, None]
+        weights = {
+            True: (qp.stage_weight, qp.terminal_weight),
+            False: yaw_free_weights(qp.stage_weight, qp.terminal_weight),
+        }
         self._weights = {
-            yaw: np.stack([stage] * (horizon - 1) + [terminal])
+            yaw: np.stack([stage] * (self.horizon - 1) + [terminal])
             for yaw, (stage, terminal) in weights.items()
         }
-        self._r = input_weight
-        self._voltage = voltage
+        self._r = config.weights.input
+        self._voltage = qp.voltage_slopes
+        self.last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        """``(x_bar (N nx,), Gamma (N nx, N n), u_bar (N n,))`` of the last step solved."""
+
+    def solve(self, parts, u_bar, health, bounds, *, unconstrained: bool, seed) -> QpAnswer:
+        """The plan's QP for one step, linearised along ``u_bar`` (N, n).
+
+        ``parts`` is ``(x0, d, x_ref, s_ref)`` of the step's vector
+        (:meth:`CondensedQp.split`), ``health`` the :class:`~rotoropt.mpc._health.HealthPlan`
+        and ``bounds`` its ``(box low, box high, row low, row high)``
+        (:meth:`CondensedQp.bounds`). With ``unconstrained`` the unconstrained answer is
+        returned when it meets every row; else OSQP, set up for this step and warm-started
+        from ``seed`` (N, n) shifted by one step.
+        """
+        x0, d, x_ref, s_ref = parts
+        hessian, gradient, rows, free, x_bar, gamma = self.build(
+            x0, d, x_ref.ravel(), s_ref.ravel(), u_bar, health.yaw_authority
+        )
+        n_u = self.horizon * self.n
+        self.last = (x_bar, gamma.reshape(self.horizon * self.nx, n_u), u_bar.ravel())
+        if unconstrained:
+            flat = -scipy.linalg.cho_solve(scipy.linalg.cho_factor(hessian), gradient)
+            box_low, box_high, row_low, row_high = bounds
+            low, high = np.concatenate([box_low, row_low]), np.concatenate([box_high, row_high])
+            if check_rows(flat, rows, free, low, high):
+                return exact_answer(flat.reshape(self.horizon, self.n))
+        n_c = len(self.qp.soft)
+        osqp = condensed_osqp(self.qp, self.config, hessian, rows[:n_c], rows[n_c:])
+        osqp.set_box(health.low, health.high, health.failed)
+        osqp.seed(seed)
+        return osqp.solve(gradient, free[:n_c], free[n_c:])
 
     def build(self, x0, d, x_ref, s_ref, u_bar, yaw_authority: bool):
         """``(hessian, gradient, rows, free, x_bar, gamma)`` for this step.

@@ -1,6 +1,6 @@
 r"""The linear MPC's condensed QP in OSQP: set up once, vectors per step, shifted warm start.
 
-The QP (see :mod:`rotoropt.mpc._linear`) is over the commands ``S = (s_c,0..s_c,N-1)`` and
+The QP (:class:`~rotoropt.mpc.CondensedQp`) is over the commands ``S = (s_c,0..s_c,N-1)`` and
 one relative slack per step. The Hessian and the constraint matrix are fixed; each
 step only the vectors change (``update_data_vec``), and the warm start is the previous
 answer shifted by one step (primal and dual, the last step repeated), so on a smooth
@@ -11,7 +11,7 @@ largest (the rotor lag's memory of old commands) are dropped.
 OSQP adapts its ``rho`` (a refactorisation, about 0.2 ms) only within a solve that has
 run ``rho_interval`` iterations: smooth steps keep the factorisation, hard ones (a 2 m
 step at the tilt limit) get a fitting penalty. The adaptation is by iteration count,
-never by time, and :meth:`CondensedQp.reset` restores the configured ``rho``, so a
+never by time, and :meth:`CondensedOsqp.reset` restores the configured ``rho``, so a
 flight's solves depend only on the flight's own inputs.
 """
 
@@ -26,7 +26,7 @@ import scipy.sparse as sp
 from rotoropt.mpc._condense import sparsify
 from rotoropt.mpc._osqp_call import report, solver_output_to_log, update_failed
 
-__all__ = ["CondensedQp", "QpAnswer"]
+__all__ = ["CondensedOsqp", "QpAnswer", "condensed_osqp"]
 
 # OSQP reads bounds at or beyond this value as infinite (OSQP_INFTY).
 _INFINITY = 1e30
@@ -34,6 +34,15 @@ _INFINITY = 1e30
 # lag's memory (e^-3 per step at 50 Hz) of commands many steps back. A row changes by
 # < 1e-9 of its size, far below OSQP's tolerance.
 _ROW_PRUNE = 1e-9
+# OSQP adapts rho (a refactorisation, about 0.2 ms) only within a solve that has run this
+# many iterations: smooth steps (5 iterations from the shifted warm start) keep the
+# factorisation; hard ones (2 m steps at the tilt limit, often capped) converge faster.
+_RHO_INTERVAL = 50
+# Termination checked after every ADMM iteration, not every fifth: from the shifted warm
+# start one iteration already meets the tolerance on smooth references (Crazyflie circle:
+# 1 iteration, 0.15 ms median, against 5 iterations and 0.26 ms checking every fifth, in
+# the same run; RMSE 0.49 against 0.38 mm, 2 m steps alike: 35.5 deg peak tilt, 1.42 s).
+_CHECK_TERMINATION = 1
 
 
 def _shift(offset: int, width: int, count: int) -> np.ndarray:
@@ -51,16 +60,18 @@ class QpAnswer:
     sigma: np.ndarray
     """Relative slacks (N,) (zeros without an answer)."""
     status: str
+    """The solver's status text (``"solved"`` when solved to its tolerance)."""
     capped: bool
     """Stopped by the iteration budget (the iterate is ``plan``)."""
     time_limited: bool
     """Stopped by the opt-in real-time cap (the iterate is ``plan``)."""
     iterations: int
+    """Solver iterations (0 for the unconstrained answer)."""
     residual: float
     """Primal residual ``|A z - proj(A z)|_inf``."""
 
 
-class CondensedQp:
+class CondensedOsqp:
     """The condensed QP, set up once in OSQP; each :meth:`solve` updates vectors only.
 
     Parameters
@@ -216,3 +227,23 @@ class CondensedQp:
         core.warm_start(x0, y0)
         core.solve()
         return core.info, core.solution.x, core.solution.y
+
+
+def condensed_osqp(qp, config, hessian=None, soft=None, voltage=None) -> CondensedOsqp:
+    """The :class:`CondensedOsqp` of a :class:`~rotoropt.mpc.CondensedQp` ``qp`` with
+    ``config``'s slack weights and OSQP settings; ``hessian``, ``soft`` and ``voltage``
+    replace ``qp``'s (the time-varying QP of ``linearisation="plan"``)."""
+    horizon = qp.horizon
+    return CondensedOsqp(
+        qp.hessian if hessian is None else hessian,
+        qp.soft if soft is None else soft,
+        qp.voltage if voltage is None else voltage,
+        horizon=horizon,
+        rows_per_step=len(qp.soft) // horizon,
+        box=qp.box,
+        volt_bounds=qp.voltage_bounds,
+        slack=config.weights.slack,
+        slack_linear=config.weights.slack_linear,
+        settings=config.osqp_settings(check_termination=_CHECK_TERMINATION),
+        rho_interval=_RHO_INTERVAL,
+    )

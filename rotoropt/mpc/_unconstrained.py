@@ -1,9 +1,9 @@
 r"""The linear MPC's QP solved without constraints first, with a check of every row.
 
-The condensed QP (:mod:`rotoropt.mpc._linear`) is ``min 1/2 S^T H S + g^T S + rho_2/2 |sigma|^2
-+ rho_1 1^T sigma`` over the commands ``S`` and the slacks ``sigma >= 0``, subject to the
-soft rows ``|soft S + f_c| <= 1 + sigma`` (relative to their limits), the voltage rows
-``v_low <= volt S + f_v <= v_high`` and the box. Its unconstrained minimiser with
+The condensed QP (:class:`~rotoropt.mpc.CondensedQp`) is ``min 1/2 S^T H S + g^T S +
+rho_2/2 |sigma|^2 + rho_1 1^T sigma`` over the commands ``S`` and the slacks ``sigma >= 0``,
+subject to the soft rows ``|soft S + f_c| <= 1 + sigma`` (relative to their limits), the
+voltage rows ``v_low <= volt S + f_v <= v_high`` and the box. Its unconstrained minimiser with
 ``sigma = 0``, ``S* = -H^{-1} g``, is the QP's exact answer whenever it meets every row:
 the KKT conditions then hold with all row multipliers zero and the multiplier of
 ``sigma >= 0`` equal to ``rho_1 >= 0``. With the hover linearisation ``g = G z`` is linear
@@ -21,7 +21,9 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 
-__all__ = ["RowCheck"]
+from rotoropt.mpc._qp import QpAnswer
+
+__all__ = ["RowCheck", "check_rows", "exact_answer"]
 
 
 class RowCheck:
@@ -72,3 +74,17 @@ def check_rows(plan, rows, free, low, high) -> bool:
     :meth:`RowCheck.solve`, for matrices that change every step."""
     values = np.concatenate([plan, rows @ plan + free])
     return bool((values >= low).all() and (values <= high).all())
+
+
+def exact_answer(plan: np.ndarray) -> QpAnswer:
+    """The :class:`~rotoropt.mpc.QpAnswer` of an unconstrained ``plan`` (N, n) that meets
+    every row: solved exactly, no iterations, zero slacks."""
+    return QpAnswer(
+        plan=plan,
+        sigma=np.zeros(len(plan)),
+        status="solved",  # exactly: the unconstrained answer meets every row
+        capped=False,
+        time_limited=False,
+        iterations=0,
+        residual=0.0,
+    )
