@@ -1,8 +1,10 @@
 """The linear MPC's speed baselines (issue #11, point 6): the same step, another QP route.
 
-Both are :class:`rotoropt.LinearMpc` with only the QP solve replaced, so the reference
-preview, the disturbance estimate, the references and the bookkeeping are the same code
-and the timings differ by the QP route alone:
+Both are :class:`rotoropt.LinearMpc` with only the QP solve replaced (its public hook
+``LinearMpc.solve_qp``, with the QP's matrices from ``LinearMpc.qp``, a
+:class:`rotoropt.mpc.CondensedQp`), so the reference preview, the disturbance estimate, the
+references and the bookkeeping are the same code and the timings differ by the QP route
+alone:
 
 - :class:`SparseOsqpMpc`: OSQP on the sparse (non-condensed) formulation of the same QP,
   states and commands both variables, the dynamics as equality rows; same cost, soft
@@ -60,6 +62,50 @@ class SparseOsqpMpc(rotoropt.LinearMpc):
         return self._sparse.solve(*self.qp.split(z))
 
 
+def _constraints(qp: CondensedQp):
+    """``(matrix, n_c, voltage bounds)``: the rows on ``(X, S, sigma)``: dynamics, soft
+    rows (upper, lower), ``sigma >= 0``, voltage rows (with the actuator lag) and box."""
+    horizon, (nx, n) = qp.horizon, qp.b.shape
+    n_x, n_u, n_s = nx * horizon, n * horizon, horizon
+    # Dynamics x_{k+1} - A x_k - B u_k = E d (x_0 on the right-hand side of row 0).
+    shift = sp.kron(sp.eye(horizon, k=-1), qp.a)
+    dynamics = sp.hstack(
+        [
+            sp.identity(n_x) - shift,
+            -sp.kron(sp.identity(horizon), qp.b),
+            sp.csc_matrix((n_x, n_s)),
+        ]
+    )
+    c = qp.soft_matrix / qp.soft_limits[:, None]
+    soft = sp.kron(sp.identity(horizon), c)
+    spread = sp.kron(sp.identity(horizon), np.ones((len(c), 1)))
+    zeros_u = sp.csc_matrix((soft.shape[0], n_u))
+    blocks = [
+        dynamics,
+        sp.hstack([soft, zeros_u, -spread]),
+        sp.hstack([soft, zeros_u, spread]),
+        sp.hstack([sp.csc_matrix((n_s, n_x + n_u)), sp.identity(n_s)]),
+    ]
+    volt_bounds = (np.zeros(0), np.zeros(0))
+    if qp.voltage_slopes is not None:
+        a_c, a_s = qp.voltage_slopes
+        # v_k = a_c u_k + a_s s_k: s_0 measured (in the bounds), s_k of x_k (k >= 1).
+        pick = sp.kron(
+            sp.eye(horizon, k=-1),
+            sp.hstack([sp.csc_matrix((n, N_BODY_STATES)), sp.diags(a_s)]),
+        )
+        blocks.append(
+            sp.hstack(
+                [pick, sp.kron(sp.identity(horizon), sp.diags(a_c)), sp.csc_matrix((n_u, n_s))]
+            )
+        )
+        volt_bounds = qp.voltage_bounds
+    blocks.append(
+        sp.hstack([sp.csc_matrix((n_u, n_x)), sp.identity(n_u), sp.csc_matrix((n_u, n_s))])
+    )
+    return sp.vstack(blocks, format="csc"), soft.shape[0], volt_bounds
+
+
 class _SparseQp:
     """The condensed QP ``qp`` with the states kept as variables and the dynamics as
     equality rows, set up once in OSQP with the MPC's settings."""
@@ -72,44 +118,7 @@ class _SparseQp:
         q_bar = sp.block_diag([qp.stage_weight] * (horizon - 1) + [qp.terminal_weight])
         r_bar = cfg.weights.input * sp.identity(n_u)
         hessian = sp.block_diag([q_bar, r_bar, cfg.weights.slack * sp.identity(n_s)], "csc")
-        # Dynamics x_{k+1} - A x_k - B u_k = E d (x_0 on the right-hand side of row 0).
-        shift = sp.kron(sp.eye(horizon, k=-1), qp.a)
-        dynamics = sp.hstack(
-            [
-                sp.identity(n_x) - shift,
-                -sp.kron(sp.identity(horizon), qp.b),
-                sp.csc_matrix((n_x, n_s)),
-            ]
-        )
-        c = qp.soft_matrix / qp.soft_limits[:, None]
-        soft = sp.kron(sp.identity(horizon), c)
-        spread = sp.kron(sp.identity(horizon), np.ones((len(c), 1)))
-        zeros_u = sp.csc_matrix((soft.shape[0], n_u))
-        blocks = [
-            dynamics,
-            sp.hstack([soft, zeros_u, -spread]),
-            sp.hstack([soft, zeros_u, spread]),
-            sp.hstack([sp.csc_matrix((n_s, n_x + n_u)), sp.identity(n_s)]),
-        ]
-        n_c = soft.shape[0]
-        volt_low = volt_high = np.zeros(0)
-        if qp.voltage_slopes is not None:
-            a_c, a_s = qp.voltage_slopes
-            # v_k = a_c u_k + a_s s_k: s_0 measured (in the bounds), s_k of x_k (k >= 1).
-            pick = sp.kron(
-                sp.eye(horizon, k=-1),
-                sp.hstack([sp.csc_matrix((n, N_BODY_STATES)), sp.diags(a_s)]),
-            )
-            blocks.append(
-                sp.hstack(
-                    [pick, sp.kron(sp.identity(horizon), sp.diags(a_c)), sp.csc_matrix((n_u, n_s))]
-                )
-            )
-            volt_low, volt_high = qp.voltage_bounds
-        blocks.append(
-            sp.hstack([sp.csc_matrix((n_u, n_x)), sp.identity(n_u), sp.csc_matrix((n_u, n_s))])
-        )
-        matrix = sp.vstack(blocks, format="csc")
+        matrix, n_c, (volt_low, volt_high) = _constraints(qp)
         inf, one = np.full(n_c, _INFINITY), np.ones(n_c)
         box_low, box_high = (np.tile(bound, horizon) for bound in qp.box)
         self._low = np.concatenate([np.zeros(n_x), -inf, -one, np.zeros(n_s), volt_low, box_low])
@@ -131,10 +140,11 @@ class _SparseQp:
         self._shift_x = np.concatenate(
             [_shift(0, nx, horizon), _shift(n_x, n, horizon), _shift(n_x + n_u, 1, horizon)]
         )
+        c = len(qp.soft_limits)
         pieces = [
             _shift(0, nx, horizon),
-            _shift(n_x, len(c), horizon),
-            _shift(n_x + n_c, len(c), horizon),
+            _shift(n_x, c, horizon),
+            _shift(n_x + n_c, c, horizon),
             _shift(n_x + 2 * n_c, 1, horizon),
         ]
         if n_v:

@@ -3,7 +3,7 @@
 ``fly`` (with motor dynamics) does not set the rotor speeds the MPC asks for: it
 feeds the command ``Omega_c`` to the PID's speed loop, ``v = v_hold(Omega_c) + K
 slope(Omega_c) (Omega_c - Omega)`` clipped to ``[0, v_max]`` (``speed_loop_voltage``
-in :mod:`rotoropt.pid._law`), and the motors follow with a lag. Linearised at hover the
+of the PID's law), and the motors follow with a lag. Linearised at hover the
 loop is a first-order lag of time constant ``tau_cl = tau / (1 + K)``, ``tau`` the
 motor time constant (the motor pole of :func:`rotoropt.linearize` with
 ``inputs="voltage"``). In relative speed-squared deviations ``s = Omega^2 /

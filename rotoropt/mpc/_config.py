@@ -124,10 +124,11 @@ class MpcConfig:
     that has run 50 iterations (a refactorisation; smooth steps never get there)."""
     actuator_lag: bool = True
     """Model ``fly``'s closed speed loop (rotor states, lag, voltage rows; see
-    :mod:`rotoropt.mpc._actuator`); ``False`` assumes the rotors follow at once."""
+    docs/mpc.md, Linear MPC); ``False`` assumes the rotors follow at once."""
     speed_loop_gain: float | None = None
     """The speed loop's gain (``motor_p``); ``None``: what ``fly`` uses without gains
-    (:func:`~rotoropt.mpc._actuator.speed_loop_gain`, the rule of ``default_gains``)."""
+    (the rule of ``default_gains``: ``clip(tau / (5 dt) - 1, 0, 10)``, ``tau`` the slowest
+    motor's time constant, ``dt`` fly's physics step)."""
 
     def __post_init__(self) -> None:
         if not (isinstance(self.horizon, int) and self.horizon >= 1):
@@ -227,13 +228,12 @@ class HoverModel:
     extended by a constant acceleration disturbance ``d`` (6,) on the rows
     :data:`DISTURBANCE_ROWS`, and discretised with a zero-order hold over ``dt``.
 
-    With ``lag`` the state has ``12 + n`` entries: the last ``n`` are the rotor states
-    ``s`` and the inputs are the commands ``s_c``, with ``ds/dt = (s_c - s) / tau_cl``
-    (:attr:`lag`, an :class:`~rotoropt.mpc._actuator.ActuatorLag` with gain
-    ``speed_loop_gain``). The rotors' acceleration ``dOmega/dt = (Omega_h / 2) ds/dt``
-    then reacts on the airframe through :attr:`Model.dynamics_accel` (rotor inertia), so
-    the commands also enter the rate rows directly. :attr:`continuous` holds the
-    continuous ``(A, B)`` of this state and input.
+    With ``lag`` the state has ``12 + n`` entries: the last ``n`` are the rotor states ``s``
+    and the inputs are the commands ``s_c``, with ``ds/dt = (s_c - s) / tau_cl``
+    (:attr:`lag`, the closed speed loop's lag with gain ``speed_loop_gain``). The rotors'
+    acceleration ``dOmega/dt = (Omega_h / 2) ds/dt`` then reacts on the airframe through
+    :attr:`Model.dynamics_accel` (rotor inertia), so the commands also enter the rate rows
+    directly. :attr:`continuous` holds the continuous ``(A, B)`` of this state and input.
     """
 
     def __init__(
@@ -331,7 +331,7 @@ class HoverModel:
 
         ``velocity``, ``accel`` (K, 3) in the heading frame, ``disturbance`` (6, 1).
         ``health`` is ``(feedforward, offset, pinned)``, the symbols of a
-        :class:`~rotoropt.mpc._health.HealthPlan` ((2 + n, 6), (6, 1), (n, 1)): the
+        rotor-health plan (``LinearMpc.health``; (2 + n, 6), (6, 1), (n, 1)): the
         references over the healthy rotors, the failed ones' inputs pinned; without it
         every rotor is healthy. Returns ``attitude`` (K, 2), ``rates`` (K, 2) (roll and
         pitch rates from differences of the attitude) and ``inputs`` (K, n).

@@ -61,7 +61,7 @@ class HealthPlan:
 
 def health_plan(hover, health, box: tuple[np.ndarray, np.ndarray]) -> HealthPlan:
     """The :class:`HealthPlan` of ``health`` (n,) (1 healthy, 0 failed) for a
-    :class:`~rotoropt.mpc._config.HoverModel` ``hover`` and its input ``box``."""
+    hover model ``hover`` (``LinearMpc.hover``) and its input ``box``."""
     from rotoropt.mpc._config import DISTURBANCE_ROWS
 
     n = hover.n_inputs

@@ -1,6 +1,6 @@
 """What the MPCs take from their hover model besides the dynamics: the stage and terminal
-weights, the checked input box and the measured rotor states (the hover model is
-:class:`~rotoropt.mpc._config.HoverModel`).
+weights, the checked input box and the measured rotor states (the hover model is the
+controllers' ``hover`` attribute).
 """
 
 from __future__ import annotations

@@ -1,14 +1,12 @@
 """Linear MPC on the hover linearisation (or, as an option, along its previous plan).
 
-The controller: each step forms the QP's vector ``z`` in one (compiled) CasADi call
-(:mod:`rotoropt.mpc._step_vector`: the disturbance estimate and the references in heading
-coordinates), solves the condensed QP (:class:`~rotoropt.mpc.CondensedQp`, built once by
-:mod:`rotoropt.mpc._problem`) and applies the first command. The QP's unconstrained answer
-(one product) is its exact answer when it meets every row
-(:mod:`rotoropt.mpc._unconstrained`); otherwise OSQP gets the vectors (two more products),
-updates ``q``, ``l`` and ``u`` and warm-starts from the previous answer shifted by one step
-(:mod:`rotoropt.mpc._qp`). ``linearisation="plan"`` re-linearises along the shifted
-previous plan every step (:mod:`rotoropt.mpc._ltv`).
+The controller: each step forms the QP's vector ``z`` (the disturbance estimate and the
+references in heading coordinates) in one compiled CasADi call, solves the condensed QP
+(:class:`~rotoropt.mpc.CondensedQp`, built once) and applies the first command. The QP's
+unconstrained answer (one product) is its exact answer when it meets every row; otherwise
+OSQP gets the vectors (two more products), updates ``q``, ``l`` and ``u`` and warm-starts
+from the previous answer shifted by one step. ``linearisation="plan"`` re-linearises along
+the shifted previous plan every step, with the model's CasADi Jacobians.
 """
 
 from __future__ import annotations
@@ -145,8 +143,8 @@ class LinearMpc:
         """Rotor health (n,), 1 healthy, 0 failed (``fly`` calls this when it changes).
 
         A failed rotor's input is pinned at the bottom of its box, its voltage rows are
-        released and the references are solved over the healthy rotors
-        (:mod:`rotoropt.mpc._health`). Where yaw authority is gone the yaw error leaves
+        released and the references are solved over the healthy rotors (docs/mpc.md,
+        rotor failures). Where yaw authority is gone the yaw error leaves
         the cost: a second QP, set up once (a few ms) the first time it is needed.
         """
         self.health = health_plan(self.hover, health, self._variants[True][0].box)

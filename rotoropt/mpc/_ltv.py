@@ -103,7 +103,7 @@ class PlanProblem:
     config : MpcConfig
         The slack weights and OSQP settings of the per-step QP.
     compiled : bool, optional
-        Compile the stage Function to C (see :func:`rotoropt._util.codegen.compiled_or_vm`).
+        Compile the stage Function to C, as ``LinearMpc(compiled=...)``.
     """
 
     def __init__(self, hover, qp, config, compiled: bool | None) -> None:
@@ -136,7 +136,7 @@ class PlanProblem:
         """The plan's QP for one step, linearised along ``u_bar`` (N, n).
 
         ``parts`` is ``(x0, d, x_ref, s_ref)`` of the step's vector
-        (:meth:`CondensedQp.split`), ``health`` the :class:`~rotoropt.mpc._health.HealthPlan`
+        (:meth:`CondensedQp.split`), ``health`` the rotor-health plan (``LinearMpc.health``)
         and ``bounds`` its ``(box low, box high, row low, row high)``
         (:meth:`CondensedQp.bounds`). With ``unconstrained`` the unconstrained answer is
         returned when it meets every row; else OSQP, set up for this step and warm-started

@@ -1,11 +1,12 @@
 r"""The linear MPC's condensed QP on the hover model, as data (:class:`CondensedQp`).
 
-The state ``x`` is the 12-vector in heading coordinates (see :mod:`rotoropt.mpc._config`),
-extended with the actuator lag by the rotor states ``s``, the relative rotor speed-squared
-deviations, which follow the commands ``s_c`` (the inputs) through ``fly``'s closed speed
-loop. With ``x_{k+1} = A x_k + B s_c,k + E d`` (``d`` a constant acceleration disturbance,
-estimated online) the states are eliminated (condensing): ``X = Phi x_0 + Gamma S + Psi d``,
-so the QP has only the ``n N`` commands and one slack per step as variables:
+The state ``x`` is the 12-vector in heading coordinates (relative to the vehicle's own
+position and yaw; docs/mpc.md), extended with the actuator lag by the rotor states ``s``,
+the relative rotor speed-squared deviations, which follow the commands ``s_c`` (the inputs)
+through ``fly``'s closed speed loop. With ``x_{k+1} = A x_k + B s_c,k + E d`` (``d`` a
+constant acceleration disturbance, estimated online) the states are eliminated (condensing):
+``X = Phi x_0 + Gamma S + Psi d``, so the QP has only the ``n N`` commands and one slack per
+step as variables:
 
 .. math::
 
@@ -127,9 +128,9 @@ class CondensedQp:
 
 
 def condensed_qp(hover, config, stage, terminal, box) -> CondensedQp:
-    """The :class:`CondensedQp` of ``hover`` (a :class:`~rotoropt.mpc._config.HoverModel`)
-    with ``config``'s horizon, soft limits and input weight, the ``stage`` and ``terminal``
-    state weights (nx, nx) and the command ``box`` ((n,), (n,))."""
+    """The :class:`CondensedQp` of the hover model ``hover`` (``LinearMpc.hover``) with
+    ``config``'s horizon, soft limits and input weight, the ``stage`` and ``terminal`` state
+    weights (nx, nx) and the command ``box`` ((n,), (n,))."""
     horizon, nx, n = config.horizon, hover.n_states, hover.n_inputs
     phi, gamma, psi = condense(hover.a, hover.b, hover.e, horizon)
     r = config.weights.input * np.eye(n)

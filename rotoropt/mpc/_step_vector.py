@@ -46,7 +46,7 @@ def step_vector_function(model, hover, horizon: int, linearisation: str, used) -
     Inputs: the measured 12-state, the rotor states ``s`` (n,), the reference rows
     ((N + 1) 11,), the previous step's ``x0`` and applied command, yaw (rad) and position
     (3,) m, the disturbance estimate (6,) and its filter gain ``alpha``; the last three,
-    the rotor health (a :class:`~rotoropt.mpc._health.HealthPlan`'s arrays), change only
+    the rotor health (the arrays of ``LinearMpc.health``), change only
     with it. The rotor states and their references are in ``z`` with ``actuator_lag``.
     """
     n, nx, n_d = hover.n_inputs, hover.n_states, len(DISTURBANCE_ROWS)
