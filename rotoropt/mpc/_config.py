@@ -22,6 +22,7 @@ from rotoropt.analysis._trim import trim
 from rotoropt.model import (
     N_BODY_STATES,
     PHI,
+    POSITION,
     PSI,
     RATES,
     ROTOR_SPEEDS,
@@ -34,11 +35,20 @@ from rotoropt.mpc._preview import ReferencePreview as ReferencePreview
 from rotoropt.mpc._records import MpcStatistics as MpcStatistics
 from rotoropt.mpc._records import statistics as statistics
 from rotoropt.physics._frames import rot_z, rotation_inertial_from_body, wrap_angle
+from rotoropt.references import (
+    REF_ACCELERATION,
+    REF_POSITION,
+    REF_VELOCITY,
+    REF_YAW,
+    REF_YAW_RATE,
+)
 
 __all__ = ["MpcConfig", "MpcStatistics", "MpcWeights", "ReferencePreview"]
 
 # Rows of the 12-state vector where an unknown constant acceleration can enter the
 # disturbance model: body accelerations (u, v, w) and angular accelerations (p, q, r).
+# The north and east entries of a vector in NED, and the down entry.
+_HORIZONTAL, _DOWN = slice(0, 2), 2
 DISTURBANCE_ROWS = (*range(N_BODY_STATES)[VELOCITY], *range(N_BODY_STATES)[RATES])
 
 
@@ -124,7 +134,7 @@ class MpcConfig:
     that has run 50 iterations (a refactorisation; smooth steps never get there)."""
     actuator_lag: bool = True
     """Model ``fly``'s closed speed loop (rotor states, lag, voltage rows; see
-    docs/mpc.md, Linear MPC); ``False`` assumes the rotors follow at once."""
+    docs/mpc.md, "Linear MPC"); ``False`` assumes the rotors follow at once."""
     speed_loop_gain: float | None = None
     """The speed loop's gain (``motor_p``); ``None``: what ``fly`` uses without gains
     (the rule of ``default_gains``: ``clip(tau / (5 dt) - 1, 0, 10)``, ``tau`` the slowest
@@ -312,17 +322,21 @@ class HoverModel:
         psi = state[PSI]
         rot = rot_z(psi)[:2, :2]
         x0 = heading_state(state)
+        position = rows[:, REF_POSITION]
         position = ca.horzcat(
-            (rows[:, 0:2] - ca.repmat(state[0:2].T, n_rows, 1)) @ rot.T,
-            rows[:, 2] - state[2],
+            (position[:, _HORIZONTAL] - ca.repmat(state[POSITION][_HORIZONTAL].T, n_rows, 1))
+            @ rot.T,
+            position[:, _DOWN] - state[POSITION][_DOWN],
         )
-        velocity = ca.horzcat(rows[:, 3:5] @ rot.T, rows[:, 5])
-        accel = ca.horzcat(rows[:, 6:8] @ rot.T, rows[:, 8])
-        yaw = [wrap_angle(rows[0, 9] - psi)]
+        velocity, accel = rows[:, REF_VELOCITY], rows[:, REF_ACCELERATION]
+        velocity = ca.horzcat(velocity[:, _HORIZONTAL] @ rot.T, velocity[:, _DOWN])
+        accel = ca.horzcat(accel[:, _HORIZONTAL] @ rot.T, accel[:, _DOWN])
+        yaw = [wrap_angle(rows[0, REF_YAW] - psi)]
         for k in range(1, n_rows):
-            yaw.append(yaw[-1] + wrap_angle(rows[k, 9] - rows[k - 1, 9]))
+            yaw.append(yaw[-1] + wrap_angle(rows[k, REF_YAW] - rows[k - 1, REF_YAW]))
         attitude, rates, inputs = self.feedforward_expr(velocity, accel, disturbance, health)
-        x_ref = ca.horzcat(position, velocity, attitude, ca.vertcat(*yaw), rates, rows[:, 10])
+        yaw_rate = rows[:, REF_YAW_RATE]
+        x_ref = ca.horzcat(position, velocity, attitude, ca.vertcat(*yaw), rates, yaw_rate)
         return x0, x_ref, inputs
 
     def feedforward_expr(self, velocity, accel, disturbance, health=None):

@@ -143,14 +143,15 @@ class LinearMpc:
         """Rotor health (n,), 1 healthy, 0 failed (``fly`` calls this when it changes).
 
         A failed rotor's input is pinned at the bottom of its box, its voltage rows are
-        released and the references are solved over the healthy rotors (docs/mpc.md,
-        rotor failures). Where yaw authority is gone the yaw error leaves
-        the cost: a second QP, set up once (a few ms) the first time it is needed.
+        released and the references are solved over the healthy rotors (docs/mpc.md, "Rotor
+        health"). Where yaw authority is gone the yaw error leaves the cost: a second QP,
+        set up once (a few ms) the first time it is needed.
         """
-        self.health = health_plan(self.hover, health, self._variants[True][0].box)
+        healthy = self._variants[True][0]
+        self.health = health_plan(self.hover, health, healthy.box)
         yaw = self.health.yaw_authority
         if yaw not in self._variants:
-            self._variants[yaw] = self._variant(without_yaw(self._variants[True][0]))
+            self._variants[yaw] = self._variant(without_yaw(healthy))
         qp, osqp, check = self._variants[yaw]
         if osqp is not self._osqp:
             osqp.reset()

@@ -4,6 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from rotoropt.references import (
+    REF_ACCELERATION,
+    REF_POSITION,
+    REF_VELOCITY,
+    REF_YAW,
+    REF_YAW_RATE,
+    REFERENCE_FIELDS,
+)
+
 __all__ = ["ReferencePreview"]
 
 
@@ -20,17 +29,18 @@ class ReferencePreview:
     def __init__(self, horizon: int, dt: float, reference=None) -> None:
         self.horizon, self.dt, self.reference = horizon, dt, reference
         self._start: int | None = None
-        self._rows = np.zeros((0, 11))
+        self._rows = np.zeros((0, len(REFERENCE_FIELDS)))
 
     def rows(self, t: float, row: np.ndarray) -> np.ndarray:
         """The rows at ``t + k dt``, ``k = 0..N`` (N + 1, 11)."""
         n = self.horizon
         if self.reference is None:
             tau = np.arange(n + 1)[:, None] * self.dt
-            rows = np.repeat(np.asarray(row, float)[None, :11], n + 1, axis=0)
-            rows[:, 0:3] += rows[:, 3:6] * tau + 0.5 * rows[:, 6:9] * tau**2
-            rows[:, 3:6] += rows[:, 6:9] * tau
-            rows[:, 9] += rows[:, 10] * tau[:, 0]
+            rows = np.repeat(np.asarray(row, float)[None, : len(REFERENCE_FIELDS)], n + 1, axis=0)
+            accel = rows[:, REF_ACCELERATION]
+            rows[:, REF_POSITION] += rows[:, REF_VELOCITY] * tau + 0.5 * accel * tau**2
+            rows[:, REF_VELOCITY] += accel * tau
+            rows[:, REF_YAW] += rows[:, REF_YAW_RATE] * tau[:, 0]
             return rows
         k = int(round(t / self.dt))
         if abs(k * self.dt - t) > 1e-6 * max(1.0, abs(t)):
