@@ -245,7 +245,7 @@ class LinearMpc:
         z, self._z_used = self._vectors(
             state[:N_BODY_STATES], s_meas, rows.ravel(), *previous, self.disturbance, alpha
         )
-        x0, disturbance = (part.copy() for part in self._qp.split(z)[:2])
+        x0, disturbance = z[: self.n_states].copy(), z[self.n_states : self._n_free].copy()
         answer = self.solve_qp(z) if self._plan_problem is None else self._solve_plan(z)
         plan = answer.plan
         self._limited += answer.capped
