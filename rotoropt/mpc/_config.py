@@ -180,6 +180,13 @@ class MpcConfig:
         """Prediction and control step (s)."""
         return 1.0 / self.rate
 
+    @property
+    def estimate_gain(self) -> float:
+        """The disturbance estimate's filter gain per step, ``1 - exp(-dt / tau)`` with
+        ``tau`` = :attr:`disturbance_time_constant`; 0 without the estimate."""
+        tau = self.disturbance_time_constant
+        return 0.0 if tau is None else 1.0 - math.exp(-self.dt / tau)
+
     def osqp_settings(self, **extra) -> dict:
         """OSQP settings for the MPC's QPs: warm start, no polishing, the iteration budget
         (and the wall-clock cap only in the :attr:`real_time` mode); rho fixed unless

@@ -119,11 +119,7 @@ class LinearMpc:
             r + hover.b.T @ self.terminal @ hover.b, hover.b.T @ self.terminal @ hover.a
         )
         healthy = condensed_qp(hover, config, q, self.terminal, input_box(hover, config.omega_min))
-        self._alpha = (
-            0.0
-            if config.disturbance_time_constant is None
-            else 1.0 - math.exp(-config.dt / config.disturbance_time_constant)
-        )
+        self._alpha = config.estimate_gain
         # The entries of z the gradient uses (the stage weight on the rotor states is zero,
         # so their references before the last step drop out): the row check's input.
         self._used = np.flatnonzero(np.any(healthy.gradient != 0, axis=0))
