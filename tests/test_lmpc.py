@@ -9,8 +9,7 @@ import pytest
 import scipy.linalg
 
 import rotoropt
-from rotoropt.mpc._config import MpcConfig
-from rotoropt.mpc._linear import LinearMpc
+from rotoropt.mpc import LinearMpc, MpcConfig
 from rotoropt.physics._frames import rotation_inertial_from_body
 from rotoropt.references._curves import circle
 

@@ -10,8 +10,7 @@ import numpy as np
 import pytest
 
 import rotoropt
-from rotoropt.mpc._config import MpcConfig
-from rotoropt.mpc._linear import LinearMpc
+from rotoropt.mpc import LinearMpc, MpcConfig
 from rotoropt.mpc._ltv import condense_ltv, heading_step, stage_function
 
 
@@ -142,7 +141,7 @@ import subprocess
 import sys
 import numpy as np
 import rotoropt
-from rotoropt.mpc._linear import LinearMpc
+from rotoropt.mpc import LinearMpc
 model = rotoropt.Model(rotoropt.load_vehicle("crazyflie"))
 reference = rotoropt.references.circle(1.0, 2.6)
 mpc = LinearMpc(model, reference=reference, linearisation="plan")

@@ -6,8 +6,7 @@ import math
 import numpy as np
 
 from benchmarks.mpc_baselines import SparseOsqpMpc
-from rotoropt.mpc._config import MpcConfig
-from rotoropt.mpc._linear import LinearMpc
+from rotoropt.mpc import LinearMpc, MpcConfig
 
 # Tight tolerance, no caps: the comparisons are between QP optima, not real-time iterates.
 _EXACT = {"tolerance": 1e-9, "max_iter": 200000, "disturbance_time_constant": None}

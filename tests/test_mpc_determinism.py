@@ -14,9 +14,7 @@ import pytest
 import scipy.sparse as sp
 
 import rotoropt
-from rotoropt.mpc._config import MpcConfig
-from rotoropt.mpc._linear import LinearMpc
-from rotoropt.mpc._nonlinear import NonlinearMpc
+from rotoropt.mpc import LinearMpc, MpcConfig, NonlinearMpc
 from rotoropt.mpc._osqp_call import solver_output_to_log
 from rotoropt.references._curves import circle, step
 
@@ -26,8 +24,8 @@ _FLIGHTS = """
 import hashlib, sys
 import numpy as np
 import rotoropt
-from rotoropt.mpc._linear import LinearMpc
-from rotoropt.mpc._nonlinear import NonlinearMpc
+from rotoropt.mpc import LinearMpc
+from rotoropt.mpc import NonlinearMpc
 model = rotoropt.Model(rotoropt.load_vehicle("crazyflie"))
 reference = rotoropt.references.circle(1.0, 5.0)
 for kind in (LinearMpc, NonlinearMpc):

@@ -8,9 +8,8 @@ import pytest
 
 import rotoropt
 from rotoropt.analysis._trim import trim
+from rotoropt.mpc import LinearMpc, NonlinearMpc
 from rotoropt.mpc._actuator import actuator_lag
-from rotoropt.mpc._linear import LinearMpc
-from rotoropt.mpc._nonlinear import NonlinearMpc
 from rotoropt.pid._gains import default_gains
 
 _PACKAGE = Path(rotoropt.__file__).parent

@@ -7,9 +7,8 @@ import pytest
 
 import rotoropt
 from rotoropt.model._resolve import as_model
+from rotoropt.mpc import LinearMpc, NonlinearMpc
 from rotoropt.mpc._health import health_plan
-from rotoropt.mpc._linear import LinearMpc
-from rotoropt.mpc._nonlinear import NonlinearMpc
 
 
 @pytest.fixture(scope="module")

@@ -6,9 +6,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from rotoropt.model import ROTOR_SPEEDS
+from rotoropt.mpc import LinearMpc, MpcConfig
 from rotoropt.mpc._condense import sparsify
-from rotoropt.mpc._config import MpcConfig
-from rotoropt.mpc._linear import LinearMpc
 from rotoropt.mpc._qp import _shift
 
 # Tight tolerance, no caps: the comparisons are between QP optima, not real-time iterates.
