@@ -19,36 +19,21 @@ import numpy as np
 
 from rotoropt.analysis._linearise import linearize
 from rotoropt.analysis._trim import trim
-from rotoropt.model import (
-    N_BODY_STATES,
-    PHI,
-    POSITION,
-    PSI,
-    RATES,
-    ROTOR_SPEEDS,
-    THETA,
-    VELOCITY,
-)
+from rotoropt.model import N_BODY_STATES, PHI, POSITION, PSI, RATES, ROTOR_SPEEDS, THETA, VELOCITY
 from rotoropt.model._model import Model
 from rotoropt.mpc._actuator import actuator_lag
 from rotoropt.mpc._preview import ReferencePreview as ReferencePreview
 from rotoropt.mpc._records import MpcStatistics as MpcStatistics
 from rotoropt.mpc._records import statistics as statistics
 from rotoropt.physics._frames import rot_z, rotation_inertial_from_body, wrap_angle
-from rotoropt.references import (
-    REF_ACCELERATION,
-    REF_POSITION,
-    REF_VELOCITY,
-    REF_YAW,
-    REF_YAW_RATE,
-)
+from rotoropt.references import REF_ACCELERATION, REF_POSITION, REF_VELOCITY, REF_YAW, REF_YAW_RATE
 
 __all__ = ["MpcConfig", "MpcStatistics", "MpcWeights", "ReferencePreview"]
 
-# Rows of the 12-state vector where an unknown constant acceleration can enter the
-# disturbance model: body accelerations (u, v, w) and angular accelerations (p, q, r).
 # The north and east entries of a vector in NED, and the down entry.
 _HORIZONTAL, _DOWN = slice(0, 2), 2
+# Rows of the 12-state vector where an unknown constant acceleration can enter the
+# disturbance model: body accelerations (u, v, w) and angular accelerations (p, q, r).
 DISTURBANCE_ROWS = (*range(N_BODY_STATES)[VELOCITY], *range(N_BODY_STATES)[RATES])
 
 
