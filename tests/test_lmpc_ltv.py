@@ -10,8 +10,7 @@ import numpy as np
 import pytest
 
 import rotoropt
-from rotoropt.mpc._config import MpcConfig
-from rotoropt.mpc._linear import LinearMpc
+from rotoropt.mpc import LinearMpc, MpcConfig
 from rotoropt.mpc._ltv import condense_ltv, heading_step, stage_function
 
 
@@ -128,8 +127,9 @@ def test_ltv_prediction_is_the_models_simulation_of_the_plan(crazyflie):
         simulated.append(np.asarray(state).ravel())
     simulated = np.array(simulated)[:, 0:3]
     gap = np.max(np.abs(predicted[:, 0:3] - simulated))
-    free = mpc._phi @ step.x0 + mpc._psi @ step.disturbance
-    hover = (free + mpc._gamma @ step.inputs.ravel()).reshape(predicted.shape)
+    qp = mpc.qp
+    free = qp.phi @ step.x0 + qp.psi @ step.disturbance
+    hover = (free + qp.gamma @ step.inputs.ravel()).reshape(predicted.shape)
     hover_gap = np.max(np.abs(hover[:, 0:3] - simulated))
     assert gap < 1e-6 and hover_gap > 1e-3
 
@@ -141,7 +141,7 @@ import subprocess
 import sys
 import numpy as np
 import rotoropt
-from rotoropt.mpc._linear import LinearMpc
+from rotoropt.mpc import LinearMpc
 model = rotoropt.Model(rotoropt.load_vehicle("crazyflie"))
 reference = rotoropt.references.circle(1.0, 2.6)
 mpc = LinearMpc(model, reference=reference, linearisation="plan")

@@ -19,19 +19,22 @@ import numpy as np
 
 from rotoropt.analysis._linearise import linearize
 from rotoropt.analysis._trim import trim
+from rotoropt.model import N_BODY_STATES, PHI, POSITION, PSI, RATES, ROTOR_SPEEDS, THETA, VELOCITY
 from rotoropt.model._model import Model
 from rotoropt.mpc._actuator import actuator_lag
 from rotoropt.mpc._preview import ReferencePreview as ReferencePreview
 from rotoropt.mpc._records import MpcStatistics as MpcStatistics
 from rotoropt.mpc._records import statistics as statistics
 from rotoropt.physics._frames import rot_z, rotation_inertial_from_body, wrap_angle
-from rotoropt.physics._rigid_body import N_BODY_STATES, RATES, ROTOR_SPEEDS, VELOCITY
+from rotoropt.references import REF_ACCELERATION, REF_POSITION, REF_VELOCITY, REF_YAW, REF_YAW_RATE
 
 __all__ = ["MpcConfig", "MpcStatistics", "MpcWeights", "ReferencePreview"]
 
+# The north and east entries of a vector in NED, and the down entry.
+_HORIZONTAL, _DOWN = slice(0, 2), 2
 # Rows of the 12-state vector where an unknown constant acceleration can enter the
 # disturbance model: body accelerations (u, v, w) and angular accelerations (p, q, r).
-DISTURBANCE_ROWS = (3, 4, 5, 9, 10, 11)
+DISTURBANCE_ROWS = (*range(N_BODY_STATES)[VELOCITY], *range(N_BODY_STATES)[RATES])
 
 
 @dataclass(frozen=True)
@@ -66,7 +69,7 @@ class MpcWeights:
 
     def __post_init__(self) -> None:
         values = [*self.position, *self.velocity, *self.attitude, *self.rates]
-        if len(values) != 12 or not all(math.isfinite(v) and v >= 0 for v in values):
+        if len(values) != N_BODY_STATES or not all(math.isfinite(v) and v >= 0 for v in values):
             raise ValueError(f"state weights must be 12 finite numbers >= 0, got {values!r}")
         if not (math.isfinite(self.input) and self.input > 0):
             raise ValueError(f"input weight must be finite and > 0, got {self.input!r}")
@@ -116,10 +119,11 @@ class MpcConfig:
     that has run 50 iterations (a refactorisation; smooth steps never get there)."""
     actuator_lag: bool = True
     """Model ``fly``'s closed speed loop (rotor states, lag, voltage rows; see
-    :mod:`rotoropt.mpc._actuator`); ``False`` assumes the rotors follow at once."""
+    docs/mpc.md, "Linear MPC"); ``False`` assumes the rotors follow at once."""
     speed_loop_gain: float | None = None
     """The speed loop's gain (``motor_p``); ``None``: what ``fly`` uses without gains
-    (:func:`~rotoropt.mpc._actuator.speed_loop_gain`, the rule of ``default_gains``)."""
+    (the rule of ``default_gains``: ``clip(tau / (5 dt) - 1, 0, 10)``, ``tau`` the slowest
+    motor's time constant, ``dt`` fly's physics step)."""
 
     def __post_init__(self) -> None:
         if not (isinstance(self.horizon, int) and self.horizon >= 1):
@@ -160,6 +164,13 @@ class MpcConfig:
     def dt(self) -> float:
         """Prediction and control step (s)."""
         return 1.0 / self.rate
+
+    @property
+    def estimate_gain(self) -> float:
+        """The disturbance estimate's filter gain per step, ``1 - exp(-dt / tau)`` with
+        ``tau`` = :attr:`disturbance_time_constant`; 0 without the estimate."""
+        tau = self.disturbance_time_constant
+        return 0.0 if tau is None else 1.0 - math.exp(-self.dt / tau)
 
     def osqp_settings(self, **extra) -> dict:
         """OSQP settings for the MPC's QPs: warm start, no polishing, the iteration budget
@@ -205,8 +216,8 @@ class MpcConfig:
         """The soft rows (7, n_states) on a state in heading coordinates: the tilt faces
         on roll and pitch (:meth:`tilt_faces`) and the three velocities."""
         c = np.zeros((7, n_states))
-        c[:4, 6:8] = self.tilt_faces()
-        c[4:, 3:6] = np.eye(3)
+        c[:4, [PHI, THETA]] = self.tilt_faces()
+        c[4:, VELOCITY] = np.eye(3)
         return c
 
 
@@ -219,13 +230,12 @@ class HoverModel:
     extended by a constant acceleration disturbance ``d`` (6,) on the rows
     :data:`DISTURBANCE_ROWS`, and discretised with a zero-order hold over ``dt``.
 
-    With ``lag`` the state has ``12 + n`` entries: the last ``n`` are the rotor states
-    ``s`` and the inputs are the commands ``s_c``, with ``ds/dt = (s_c - s) / tau_cl``
-    (:attr:`lag`, an :class:`~rotoropt.mpc._actuator.ActuatorLag` with gain
-    ``speed_loop_gain``). The rotors' acceleration ``dOmega/dt = (Omega_h / 2) ds/dt``
-    then reacts on the airframe through :attr:`Model.dynamics_accel` (rotor inertia), so
-    the commands also enter the rate rows directly. :attr:`continuous` holds the
-    continuous ``(A, B)`` of this state and input.
+    With ``lag`` the state has ``12 + n`` entries: the last ``n`` are the rotor states ``s``
+    and the inputs are the commands ``s_c``, with ``ds/dt = (s_c - s) / tau_cl``
+    (:attr:`lag`, the closed speed loop's lag with gain ``speed_loop_gain``). The rotors'
+    acceleration ``dOmega/dt = (Omega_h / 2) ds/dt`` then reacts on the airframe through
+    :attr:`Model.dynamics_accel` (rotor inertia), so the commands also enter the rate rows
+    directly. :attr:`continuous` holds the continuous ``(A, B)`` of this state and input.
     """
 
     def __init__(
@@ -266,9 +276,9 @@ class HoverModel:
         # Attitude and inputs that give a wanted acceleration and no angular
         # acceleration on the continuous linear model: [phi, theta, s] = M @ [acc - ...; 0].
         rows = list(DISTURBANCE_ROWS)
-        lhs = np.hstack([self.a_cont[rows][:, [6, 7]], self.b_cont[rows]])
+        lhs = np.hstack([self.a_cont[rows][:, [PHI, THETA]], self.b_cont[rows]])
         self.feedforward = np.linalg.pinv(lhs)
-        self.drag = self.a_cont[rows][:, 3:6]
+        self.drag = self.a_cont[rows][:, VELOCITY]
 
     def input_bounds(self, omega_min: float) -> tuple[np.ndarray, np.ndarray]:
         """Box on ``s`` (n,) from ``[omega_min, omega_max]``."""
@@ -301,20 +311,24 @@ class HoverModel:
             disturbance included); body rates from the attitude differences.
         """
         n_rows = rows.shape[0]
-        psi = state[8]
+        psi = state[PSI]
         rot = rot_z(psi)[:2, :2]
         x0 = heading_state(state)
+        position = rows[:, REF_POSITION]
         position = ca.horzcat(
-            (rows[:, 0:2] - ca.repmat(state[0:2].T, n_rows, 1)) @ rot.T,
-            rows[:, 2] - state[2],
+            (position[:, _HORIZONTAL] - ca.repmat(state[POSITION][_HORIZONTAL].T, n_rows, 1))
+            @ rot.T,
+            position[:, _DOWN] - state[POSITION][_DOWN],
         )
-        velocity = ca.horzcat(rows[:, 3:5] @ rot.T, rows[:, 5])
-        accel = ca.horzcat(rows[:, 6:8] @ rot.T, rows[:, 8])
-        yaw = [wrap_angle(rows[0, 9] - psi)]
+        velocity, accel = rows[:, REF_VELOCITY], rows[:, REF_ACCELERATION]
+        velocity = ca.horzcat(velocity[:, _HORIZONTAL] @ rot.T, velocity[:, _DOWN])
+        accel = ca.horzcat(accel[:, _HORIZONTAL] @ rot.T, accel[:, _DOWN])
+        yaw = [wrap_angle(rows[0, REF_YAW] - psi)]
         for k in range(1, n_rows):
-            yaw.append(yaw[-1] + wrap_angle(rows[k, 9] - rows[k - 1, 9]))
+            yaw.append(yaw[-1] + wrap_angle(rows[k, REF_YAW] - rows[k - 1, REF_YAW]))
         attitude, rates, inputs = self.feedforward_expr(velocity, accel, disturbance, health)
-        x_ref = ca.horzcat(position, velocity, attitude, ca.vertcat(*yaw), rates, rows[:, 10])
+        yaw_rate = rows[:, REF_YAW_RATE]
+        x_ref = ca.horzcat(position, velocity, attitude, ca.vertcat(*yaw), rates, yaw_rate)
         return x0, x_ref, inputs
 
     def feedforward_expr(self, velocity, accel, disturbance, health=None):
@@ -323,7 +337,7 @@ class HoverModel:
 
         ``velocity``, ``accel`` (K, 3) in the heading frame, ``disturbance`` (6, 1).
         ``health`` is ``(feedforward, offset, pinned)``, the symbols of a
-        :class:`~rotoropt.mpc._health.HealthPlan` ((2 + n, 6), (6, 1), (n, 1)): the
+        rotor-health plan (``LinearMpc.health``; (2 + n, 6), (6, 1), (n, 1)): the
         references over the healthy rotors, the failed ones' inputs pinned; without it
         every rotor is healthy. Returns ``attitude`` (K, 2), ``rates`` (K, 2) (roll and
         pitch rates from differences of the attitude) and ``inputs`` (K, n).
@@ -361,5 +375,5 @@ def heading_state(state):
     in the heading frame, ``Rz(psi) R_bn v_b = R_bn(phi, theta, 0) v_b``, so that the
     position rate is exactly the velocity state (body velocities differ from it at
     second order in the tilt, which biases the height on a steady curve)."""
-    velocity = rotation_inertial_from_body(state[6], state[7], 0) @ state[VELOCITY]
-    return ca.vertcat(ca.DM.zeros(3, 1), velocity, state[6:8], 0, state[RATES])
+    velocity = rotation_inertial_from_body(state[PHI], state[THETA], 0) @ state[VELOCITY]
+    return ca.vertcat(ca.DM.zeros(3, 1), velocity, state[PHI:PSI], 0, state[RATES])
