@@ -67,14 +67,18 @@ def _compiler_identity(cc: str, native: bool) -> str:
     return identity
 
 
-def generate_code(function: ca.Function) -> str:
-    """The C source of ``function`` (with its name as the entry point)."""
+def generate_code(function: ca.Function, *, reverse: bool = False) -> str:
+    """The C source of ``function`` (with its name as the entry point); with ``reverse``
+    also its one-adjoint reverse derivative ``adj1_<name>``, the symbol through which
+    ``casadi.external`` differentiates the loaded function."""
     # The generator writes into the folder given as its prefix, never into the working
     # directory (a chdir would race with other threads generating code).
     with tempfile.TemporaryDirectory() as tmp:
         name = f"{function.name()}.c"
         generator = ca.CodeGenerator(name, {"with_header": False})
         generator.add(function)
+        if reverse:
+            generator.add(function.reverse(1))
         written = generator.generate(tmp + os.sep)
         return Path(written).read_text()
 
@@ -85,12 +89,15 @@ def compile_function(
     flags: tuple[str, ...] = DEFAULT_FLAGS,
     directory: str | Path | None = None,
     timings: dict | None = None,
+    reverse: bool = False,
 ) -> ca.Function | None:
     """``function`` compiled to a shared library and loaded with ``casadi.external``.
 
     Returns ``None`` when no C compiler is found. A library already in the cache is
     loaded without compiling. ``timings``, if given, receives ``generate``,
-    ``compile`` (0 on a cache hit) and ``load`` in seconds.
+    ``compile`` (0 on a cache hit) and ``load`` in seconds. ``reverse`` compiles the
+    reverse derivative too, so that the loaded Function can be differentiated in reverse
+    mode (e.g. inside an MX ``mapaccum``).
 
     Raises
     ------
@@ -101,7 +108,7 @@ def compile_function(
     if cc is None:
         return None
     start = time.perf_counter()
-    code = generate_code(function)
+    code = generate_code(function, reverse=reverse)
     generated = time.perf_counter()
     key = hashlib.sha256(
         "\n".join(

@@ -10,6 +10,7 @@ best *feasible* point seen is returned.
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -118,43 +119,9 @@ def tune_derivative_free(
         return cost if violation <= 1e-9 else cost + _PENALTY * (1.0 + violation)
 
     initial_cost = problem.simulation.values(theta0)[0]
-    try:
-        if method == "nelder-mead":
-            # Initial simplex: +25 % on each gain (0.22 on a log-gain, 0.25 on a linearly
-            # scaled D term, whose variable is 0 at the defaults), clipped to the bounds.
-            step = np.where(problem.log, np.log(1.25), 0.25)
-            simplex = [theta0] + [
-                np.clip(theta0 + step[k] * np.eye(theta0.size)[k], lower, upper)
-                for k in range(theta0.size)
-            ]
-            scipy.optimize.minimize(
-                charged,
-                theta0,
-                method="Nelder-Mead",
-                bounds=list(zip(lower, upper, strict=True)),
-                options={
-                    "maxfev": max_evaluations,
-                    "initial_simplex": np.array(simplex),
-                    "xatol": 1e-4,
-                    "fatol": 1e-6,
-                },
-            )
-        else:
-            popsize = 5  # members per variable: 5 n simulations per generation
-            rng = np.random.default_rng(seed)
-            population = lower + rng.random((popsize * theta0.size, theta0.size)) * (upper - lower)
-            population[0] = theta0
-            scipy.optimize.differential_evolution(
-                charged,
-                list(zip(lower, upper, strict=True)),
-                init=population,
-                maxiter=max(1, max_evaluations // (popsize * theta0.size)),
-                seed=seed,
-                polish=False,
-                tol=0.0,
-            )
-    except _Stop:
-        pass
+    search = _nelder_mead if method == "nelder-mead" else _differential_evolution
+    with contextlib.suppress(_Stop):  # the budget is spent
+        search(charged, problem, theta0, max_evaluations, seed)
     gains = initial
     if np.isfinite(best["f"]):
         gains = PidGains.from_vector(
@@ -169,4 +136,43 @@ def tune_derivative_free(
         wall_time=time.perf_counter() - began,
         history=tuple(history),
         feasible=bool(np.isfinite(best["f"])),
+    )
+
+
+def _nelder_mead(charged, problem, theta0: np.ndarray, budget: int, seed: int) -> None:
+    # Initial simplex: +25 % on each gain (0.22 on a log-gain, 0.25 on a linearly scaled D
+    # term, whose variable is 0 at the defaults), clipped to the bounds.
+    lower, upper = problem.lower, problem.upper
+    step = np.where(problem.log, np.log(1.25), 0.25)
+    simplex = [theta0] + [
+        np.clip(theta0 + step[k] * np.eye(theta0.size)[k], lower, upper) for k in range(theta0.size)
+    ]
+    scipy.optimize.minimize(
+        charged,
+        theta0,
+        method="Nelder-Mead",
+        bounds=list(zip(lower, upper, strict=True)),
+        options={
+            "maxfev": budget,
+            "initial_simplex": np.array(simplex),
+            "xatol": 1e-4,
+            "fatol": 1e-6,
+        },
+    )
+
+
+def _differential_evolution(charged, problem, theta0: np.ndarray, budget: int, seed: int) -> None:
+    lower, upper = problem.lower, problem.upper
+    popsize = 5  # members per variable: 5 n simulations per generation
+    rng = np.random.default_rng(seed)
+    population = lower + rng.random((popsize * theta0.size, theta0.size)) * (upper - lower)
+    population[0] = theta0
+    scipy.optimize.differential_evolution(
+        charged,
+        list(zip(lower, upper, strict=True)),
+        init=population,
+        maxiter=max(1, budget // (popsize * theta0.size)),
+        seed=seed,
+        polish=False,
+        tol=0.0,
     )

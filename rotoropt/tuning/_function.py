@@ -6,9 +6,9 @@ closed loop inside ``nlpsol`` would build (and, for speed, JIT-compile) new deri
 Functions every run. Instead :class:`SimulationFunction` wraps the two precompiled
 Functions of :class:`rotoropt.tuning._objective.TuningObjective` (cost only, and cost with
 its reverse-mode gradient) in a :class:`casadi.Callback` whose Jacobian is a second
-Callback; both read a small cache keyed by the decision vector, so one simulation with its
-reverse sweep serves the cost and gradient requests of an iteration, and a line-search
-trial point costs one forward simulation only.
+Callback; both read a small cache keyed by the decision vector, and ipopt's cost request
+runs the simulation with its reverse sweep, so one call serves the cost and the gradient
+requests at a point.
 """
 
 from __future__ import annotations
@@ -134,7 +134,12 @@ class SimulationFunction(ca.Callback):
         return self._derivatives[key]
 
     def eval(self, arg):
-        return [self.values(np.asarray(arg[0], float).ravel())[0]]
+        # ipopt asks for the gradient at every point whose cost it accepts (all but the
+        # rejected line-search trials), so one simulation with its reverse sweep serves
+        # both requests, instead of a forward simulation and then the same one again.
+        theta = np.asarray(arg[0], float).ravel()
+        self.derivatives(theta)
+        return [self.values(theta)[0]]
 
     def has_jacobian(self):
         return True

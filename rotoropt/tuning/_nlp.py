@@ -172,49 +172,20 @@ def minimise(
         The best feasible point seen over all iterations of all starts.
     """
     began = time.perf_counter()
-    x0 = np.asarray(x0, dtype=float).ravel()
-    lower = np.asarray(lower, dtype=float).ravel()
-    upper = np.asarray(upper, dtype=float).ravel()
+    x0, lower, upper = _checked_start(x0, lower, upper, multi_start)
     n = x0.size
-    if lower.shape != (n,) or upper.shape != (n,) or np.any(lower > upper):
-        raise ValueError(f"bounds must be ({n},) with lower <= upper, got {lower} and {upper}")
-    if multi_start < 1:
-        raise ValueError(f"multi_start = {multi_start!r}: must be at least 1")
     x = ca.MX.sym("x", n)
     g = constraint(x) if constraint is not None else ca.MX(0, 1)
     m = int(g.numel())
     g_upper = np.broadcast_to(np.asarray(constraint_upper, float), (m,)) if m else np.zeros(0)
     if m and len(labels) != m:
         labels = tuple(f"g[{k}]" for k in range(m))
-    scale = feasibility_tol * np.maximum(1.0, np.abs(g_upper))
     cost_fun = ca.Function("cost", [x], [objective(x), g])
-
-    history: list[Progress] = []
-    best: dict = {"x": None, "f": np.inf}
-    start_index = [0]
-    iteration = [0]
-
-    def record(xk: np.ndarray, fk: float, gk: np.ndarray) -> None:
-        violation = _violation(gk, g_upper)
-        item = Progress(
-            start_index[0],
-            iteration[0],
-            fk,
-            float(violation.max()) if m else 0.0,
-            time.perf_counter() - began,
-        )
-        iteration[0] += 1
-        history.append(item)
-        if np.isfinite(fk) and np.all(violation <= scale) and fk < best["f"]:
-            best.update(x=xk.copy(), f=fk)
-        if progress is not None:
-            progress(item)
-
+    record = _Recorder(g_upper, feasibility_tol * np.maximum(1.0, np.abs(g_upper)), progress, began)
     f0, g0 = (np.asarray(v, float).ravel() for v in cost_fun(x0))
     initial_cost = float(f0[0])
     if not np.isfinite(initial_cost):
         raise ValueError(f"the objective at the initial guess is {initial_cost}; check the inputs")
-    monitor = _Monitor(n, m, record)
     options = {
         "ipopt.print_level": 0,
         "print_time": False,
@@ -223,78 +194,126 @@ def minimise(
         "ipopt.tol": tol,
         "ipopt.acceptable_tol": 10 * tol,
         "ipopt.hessian_approximation": "limited-memory",
-        "iteration_callback": monitor,
+        "iteration_callback": _Monitor(n, m, record),
         "iteration_callback_ignore_errors": False,
     }
     options.update(solver_options or {})
     solver = ca.nlpsol("tune", "ipopt", {"x": x, "f": objective(x), "g": g}, options)
-
     rng = np.random.default_rng(seed)
     starts = [x0] + [
         np.clip(x0 + rng.uniform(-spread, spread, n), lower, upper) for _ in range(multi_start - 1)
     ]
-    converged, iterations, status = [], 0, ""
+    converged, iterations, status, x_last = [], 0, "", x0
     for k, start in enumerate(starts):
-        start_index[0], iteration[0] = k, 0
+        record.start, record.iteration = k, 0
         out = solver(x0=start, lbx=lower, ubx=upper, ubg=g_upper, lbg=-np.inf)
         stats = solver.stats()
         iterations += int(stats.get("iter_count", 0))
         status = str(stats.get("return_status", ""))
-        xk = np.asarray(out["x"], float).ravel()
-        fk, gk = (np.asarray(v, float).ravel() for v in cost_fun(xk))
-        if stats.get("success", False) and np.all(_violation(gk, g_upper) <= scale):
-            converged.append((float(fk[0]), xk, status))
+        x_last = np.asarray(out["x"], float).ravel()
+        fk, gk = (np.asarray(v, float).ravel() for v in cost_fun(x_last))
+        if stats.get("success", False) and record.feasible(gk):
+            converged.append((float(fk[0]), x_last, status))
         # The returned point counts like any iterate (ipopt may stop between callbacks).
-        start_index[0] = k
-        record(xk, float(fk[0]), gk)
-
-    if best["x"] is None:
-        x_best, feasible = x0, bool(np.all(_violation(g0, g_upper) <= scale))
-        least = min(history, key=lambda h: h.violation) if history else None
-        detail = _describe(g0, g_upper, labels) if not feasible else ""
-        message = (
-            "no feasible gains found: the constraints could not be met "
-            f"(least violation {least.violation:.3g} at start {least.start}, "
-            f"iteration {least.iteration}); at the initial gains: {detail or 'feasible'}. "
-            "Returning the initial gains."
-        )
-        if feasible:
-            best.update(x=x0.copy(), f=initial_cost)
-            message = "no iterate improved on the initial gains; returning them"
-    x_best = best["x"] if best["x"] is not None else x0
-    # ipopt relaxes the bounds by bound_relax_factor (1e-8): a gain bounded at 0 may come back
-    # as -4e-10, which PidGains rightly refuses. Clip to the bounds the problem states.
-    x_best = np.clip(x_best, lower, upper)
-    fb, gb = (np.asarray(v, float).ravel() for v in cost_fun(x_best))
-    feasible = bool(np.all(_violation(gb, g_upper) <= scale))
-    success = bool(converged) and feasible
-    if best["x"] is not None and feasible:
-        if converged:
-            message = f"converged ({status}); cost {initial_cost:.6g} -> {float(fb[0]):.6g}"
-        else:
-            final = history[-1]
-            excess = ""
-            if final.violation > 0:
-                _, g_last = (np.asarray(v, float).ravel() for v in cost_fun(xk))
-                excess = "; the last iterate violates " + _describe(g_last, g_upper, labels)
-            message = (
-                f"ipopt stopped without converging ({status}){excess}. Returning the best "
-                f"feasible gains seen: cost {initial_cost:.6g} -> {float(fb[0]):.6g}"
-            )
+        record.start = k
+        record(x_last, float(fk[0]), gk)
     if converged:
         status = min(converged, key=lambda c: c[0])[2]
+    # ipopt relaxes the bounds by bound_relax_factor (1e-8): a gain bounded at 0 may come back
+    # as -4e-10, which PidGains rightly refuses. Clip to the bounds the problem states.
+    x_best = np.clip(record.best_x if record.best_x is not None else x0, lower, upper)
+    fb, gb = (np.asarray(v, float).ravel() for v in cost_fun(x_best))
+    feasible = record.feasible(gb)
+    message = _message(
+        record, feasible, bool(converged), status, initial_cost, float(fb[0]),
+        (g0, g_upper, labels), lambda: np.asarray(cost_fun(x_last)[1], float).ravel(),
+    )  # fmt: skip
     return Solution(
         x=np.asarray(x_best, float).copy(),
         cost=float(fb[0]),
         constraint=gb,
-        success=success,
+        success=bool(converged) and feasible,
         feasible=feasible,
         message=message,
-        history=tuple(history),
+        history=tuple(record.history),
         iterations=iterations,
         wall_time=time.perf_counter() - began,
         initial_cost=initial_cost,
         labels=tuple(labels),
         converged=bool(converged),
         status=status,
+    )
+
+
+def _checked_start(x0, lower, upper, multi_start: int) -> tuple:
+    """``(x0, lower, upper)`` as flat float arrays, refused with a clear error when the
+    bounds do not fit ``x0`` or are crossed, or ``multi_start < 1``."""
+    x0 = np.asarray(x0, dtype=float).ravel()
+    lower = np.asarray(lower, dtype=float).ravel()
+    upper = np.asarray(upper, dtype=float).ravel()
+    n = x0.size
+    if lower.shape != (n,) or upper.shape != (n,) or np.any(lower > upper):
+        raise ValueError(f"bounds must be ({n},) with lower <= upper, got {lower} and {upper}")
+    if multi_start < 1:
+        raise ValueError(f"multi_start = {multi_start!r}: must be at least 1")
+    return x0, lower, upper
+
+
+class _Recorder:
+    """Every iterate: its :class:`Progress` in :attr:`history`, forwarded to ``progress``,
+    and the best feasible one (:attr:`best_x`, :attr:`best_f`)."""
+
+    def __init__(self, g_upper: np.ndarray, scale: np.ndarray, progress, began: float):
+        self.g_upper, self.scale, self.progress, self.began = g_upper, scale, progress, began
+        self.history: list[Progress] = []
+        self.best_x: np.ndarray | None = None
+        self.best_f = np.inf
+        self.start = 0
+        self.iteration = 0
+
+    def feasible(self, g: np.ndarray) -> bool:
+        return bool(np.all(_violation(g, self.g_upper) <= self.scale))
+
+    def __call__(self, xk: np.ndarray, fk: float, gk: np.ndarray) -> None:
+        violation = _violation(gk, self.g_upper)
+        item = Progress(
+            self.start,
+            self.iteration,
+            fk,
+            float(violation.max()) if violation.size else 0.0,
+            time.perf_counter() - self.began,
+        )
+        self.iteration += 1
+        self.history.append(item)
+        if np.isfinite(fk) and np.all(violation <= self.scale) and fk < self.best_f:
+            self.best_x, self.best_f = xk.copy(), fk
+        if self.progress is not None:
+            self.progress(item)
+
+
+def _message(record, feasible, converged, status, initial_cost, cost, at_start, last_g) -> str:
+    """What happened, in words: converged, stopped early (naming the constraint the last
+    iterate violates, ``last_g()``), or no feasible point (naming the constraints violated at
+    the start, ``at_start = (g0, upper, labels)``)."""
+    g0, g_upper, labels = at_start
+    if record.best_x is None:
+        if record.feasible(g0):
+            return "no iterate improved on the initial gains; returning them"
+        least = min(record.history, key=lambda h: h.violation)
+        return (
+            "no feasible gains found: the constraints could not be met "
+            f"(least violation {least.violation:.3g} at start {least.start}, "
+            f"iteration {least.iteration}); at the initial gains: "
+            f"{_describe(g0, g_upper, labels)}. Returning the initial gains."
+        )
+    if not feasible:
+        return f"the best iterate violates {_describe(last_g(), g_upper, labels)}"
+    if converged:
+        return f"converged ({status}); cost {initial_cost:.6g} -> {cost:.6g}"
+    excess = ""
+    if record.history[-1].violation > 0:
+        excess = "; the last iterate violates " + _describe(last_g(), g_upper, labels)
+    return (
+        f"ipopt stopped without converging ({status}){excess}. Returning the best "
+        f"feasible gains seen: cost {initial_cost:.6g} -> {cost:.6g}"
     )

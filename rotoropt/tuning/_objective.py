@@ -78,6 +78,35 @@ def _initial_states(
     return x0, initial_controller_state(loop, x0, row, hover)
 
 
+def _step_terms(loop: ClosedLoop, k: int, column, command, speed, previous, ref, scale, limits):
+    """The cost terms of physics step ``k`` of a period: squared tracking error ``e2``
+    (position over ``scale[0]``, wrapped yaw over ``scale[1]``), effort, smoothness and the
+    headroom / tilt excesses (``limits``: hover fraction, idle, ``1 - cos(max_tilt)``)."""
+    hover_fraction, idle, tilt_cos_limit = limits
+    # The reference row is the one at the period's start; within the period the reference
+    # moves on with its velocity and acceleration (and yaw rate), so a moving reference is
+    # not charged its own motion (exact for steps, O(jerk tau^3) else).
+    tau = (k + 1) * loop.dt
+    target = ref[0:3] + tau * ref[3:6] + 0.5 * tau**2 * ref[6:9]
+    position_error = ca.sumsqr(column[0:3] - target) / scale[0] ** 2
+    yaw_target = ref[9] + tau * ref[10]
+    yaw_error = ca.atan2(ca.sin(yaw_target - column[8]), ca.cos(yaw_target - column[8]))
+    e2 = position_error + (yaw_error / scale[1]) ** 2
+    effort = ca.sumsqr(speed - hover_fraction) * loop.dt
+    smooth = ca.sumsqr(command - previous)
+    tilt = (1 - ca.cos(column[6]) * ca.cos(column[7])) / tilt_cos_limit - 1
+    excess = ca.vertcat(command - (1 - _HEADROOM), (idle + _HEADROOM) - command, tilt)
+    return e2, effort, smooth, excess
+
+
+def _tracking(objective: str, t, e2, start, dt):
+    """ITAE or ISE increment of one step at time ``t`` (0 before the tracking ``start``)."""
+    counted = t - start > -1e-9 * dt
+    if objective == "itae":
+        return counted * ca.fmax(t - start, 0) * ca.sqrt(e2 + _EPS**2) * dt
+    return counted * e2 * dt
+
+
 def _period_cost(loop: ClosedLoop, objective: str) -> ca.Function:
     """One period plus the accumulated cost terms and soft-max sums of one scenario.
 
@@ -86,53 +115,37 @@ def _period_cost(loop: ClosedLoop, objective: str) -> ca.Function:
     """
     period = loop.period
     sym = loop.model.symbol
-    s = loop.sizes
+    n = loop.sizes.n_rotors
     layout = loop.log_layout()
     ins = [sym.sym(period.name_in(k), period.sparsity_in(k)) for k in range(period.n_in())]
     x, xc, totals, ref, gains, p, pc, wind, health, noise = ins
     acc = sym.sym("acc", 6)  # tracking, effort, smoothness, saturation, KS sum, time
     scale = sym.sym("scale", 3)  # position and yaw error normalisation, tracking start (s)
-    omega_max = sym.sym("omega_max", s.n_rotors)
-    hover = sym.sym("hover", s.n_rotors)
+    omega_max = sym.sym("omega_max", n)
+    hover = sym.sym("hover", n)
     x_next, xc_next, totals_next, log = period(*ins)
-    max_tilt = gains[GAIN_NAMES.index("max_tilt")]
-    idle = gains[GAIN_NAMES.index("idle")]
     state = log[layout["state"], :]
     command = log[layout["omega_cmd"], :] / omega_max
     speed = (state[12:, :] if loop.motors else log[layout["omega_cmd"], :]) / omega_max
-    hover_fraction = hover / omega_max
+    limits = (
+        hover / omega_max,
+        gains[GAIN_NAMES.index("idle")],
+        1 - ca.cos(gains[GAIN_NAMES.index("max_tilt")]),
+    )
     tracking, effort, smooth, saturation, ks, t = (acc[k] for k in range(6))
-    previous = xc[state_slices(s.n_rotors)["omega_cmd"]] / omega_max
-    tilt_cos_limit = 1 - ca.cos(max_tilt)
+    previous = xc[state_slices(n)["omega_cmd"]] / omega_max
     for k in range(loop.steps):
         t = t + loop.dt
-        column = state[:, k]
-        # The reference row is the one at the period's start; within the period the
-        # reference moves on with its velocity and acceleration (and yaw rate), so a moving
-        # reference is not charged its own motion (exact for steps, O(jerk tau^3) else).
-        tau = (k + 1) * loop.dt
-        target = ref[0:3] + tau * ref[3:6] + 0.5 * tau**2 * ref[6:9]
-        position_error = ca.sumsqr(column[0:3] - target) / scale[0] ** 2
-        yaw_target = ref[9] + tau * ref[10]
-        yaw_error = ca.atan2(ca.sin(yaw_target - column[8]), ca.cos(yaw_target - column[8]))
-        e2 = position_error + (yaw_error / scale[1]) ** 2
-        counted = t - scale[2] > -1e-9 * loop.dt  # 0 before the tracking start
-        if objective == "itae":
-            weight = ca.fmax(t - scale[2], 0)
-            tracking = tracking + counted * weight * ca.sqrt(e2 + _EPS**2) * loop.dt
-        else:
-            tracking = tracking + counted * e2 * loop.dt
-        effort = effort + ca.sumsqr(speed[:, k] - hover_fraction) * loop.dt
-        smooth = smooth + ca.sumsqr(command[:, k] - previous)
-        previous = command[:, k]
-        tilt = (1 - ca.cos(column[6]) * ca.cos(column[7])) / tilt_cos_limit - 1
-        excess = ca.vertcat(
-            command[:, k] - (1 - _HEADROOM), (idle + _HEADROOM) - command[:, k], tilt
+        e2, de, ds, excess = _step_terms(
+            loop, k, state[:, k], command[:, k], speed[:, k], previous, ref, scale, limits
         )
+        previous = command[:, k]
+        tracking = tracking + _tracking(objective, t, e2, scale[2], loop.dt)
+        effort, smooth = effort + de, smooth + ds
         ks = ks + ca.sum1(ca.exp(_RHO * excess))
         # The smooth saturation term: rotor excesses in units of the headroom (1 = at the
         # allocation's clip), the tilt's as it is; squared above 0 (C1 in the gains).
-        scaled = ca.vertcat(excess[: 2 * s.n_rotors] / _HEADROOM, tilt)
+        scaled = ca.vertcat(excess[: 2 * n] / _HEADROOM, excess[2 * n])
         saturation = saturation + ca.sumsqr(ca.fmax(scaled, 0)) * loop.dt
     acc_next = ca.vertcat(tracking, effort, smooth, saturation, ks, t)
     return ca.Function(
@@ -197,6 +210,128 @@ class TuningObjective:
         )
 
 
+def _scenario_data(loop: ClosedLoop, scenarios, plants: np.ndarray, periods: int) -> dict:
+    """The numeric inputs of every flight (scenario x plant), one column per flight:
+    plants, controller models, initial states, references, winds, error scales, weights."""
+    model = loop.model
+    nominal = model.parameters.values
+    hover = hover_rotor_speeds(model)
+    k = plants.shape[1]
+    # The wind acts over each physics step from its start (as rotoropt.fly samples it).
+    time = np.arange(periods * loop.steps) * loop.dt
+    period_start = np.arange(periods) * loop.period_time
+    starts = [_initial_states(loop, sc, hover) for sc in scenarios]
+
+    def each(values) -> np.ndarray:  # one column per scenario, repeated for every plant
+        return np.column_stack([v for v in values for _ in range(k)])
+
+    return {
+        # A scenario's mismatch (and drag switch) scales every plant of the dispersion set.
+        "plants": np.hstack([plants * plant_factors(model, sc)[:, None] for sc in scenarios]),
+        # The controller's model per flight: nominal, without drag where the scenario has none.
+        "p_ctrl": each(nominal * controller_factors(model, sc) for sc in scenarios),
+        "x0": each(x for x, _ in starts),
+        "xc0": each(xc for _, xc in starts),
+        "refs": np.hstack(
+            [
+                np.asarray(sc.path().sample(period_start).as_array(), float).T
+                for sc in scenarios
+                for _ in range(k)
+            ]
+        ),
+        "winds": np.hstack(
+            [
+                sc.wind_at(time).reshape(periods, 3 * loop.steps).T
+                for sc in scenarios
+                for _ in range(k)
+            ]
+        ),
+        "scales": each([sc.error_scale, sc.yaw_scale, sc.track_after] for sc in scenarios),
+        "omega_max": np.asarray(model.omega_max, float).ravel(),
+        "hover": hover,
+        "weights": np.repeat([sc.weight for sc in scenarios], k) / k,
+    }
+
+
+def _period_function(loop: ClosedLoop, objective: str, compiled: bool, times: dict):
+    """The period with its cost terms, compiled with its reverse derivative when asked
+    (and a C compiler exists); ``(function, is_compiled)``.
+
+    Only the period is compiled, not the unrolled scenarios: its code depends on the loop's
+    structure alone (not on the duration, the scenarios or the vehicle's numbers), so one
+    cached library serves every tuning of that structure, and the unrolling (an MX
+    ``mapaccum`` of the loaded library, with its reverse sweep) costs no compile."""
+    period = _period_cost(loop, objective)
+    if not (compiled and loop.model.symbol is ca.SX and compiler() is not None):
+        return period, False
+    timings: dict = {}
+    loaded = compile_function(period, flags=_FLAGS, timings=timings, reverse=True)
+    times["compile"] = timings["generate"] + timings["compile"] + timings["load"]
+    return loaded, True
+
+
+def _scenario_function(period: ca.Function, loop: ClosedLoop, periods: int) -> ca.Function:
+    """One flight: ``(gains, p, p_ctrl, x0, xc0, ref, wind, scale, omega_max, hover) ->
+    (tracking, effort, smoothness, saturation, soft-max excess)``, ``periods`` periods."""
+    n = loop.model.n_rotors
+    roll = period.mapaccum("unrolled", periods, 4)
+    ins = [
+        ca.MX.sym("gains", len(GAIN_NAMES)),
+        ca.MX.sym("p", loop.sizes.n_params),
+        ca.MX.sym("p_ctrl", loop.sizes.n_params),
+        ca.MX.sym("x0", loop.sizes.nx),
+        ca.MX.sym("xc0", loop.sizes.nc),
+        ca.MX.sym("ref", 11, periods),
+        ca.MX.sym("wind", 3 * loop.steps, periods),
+        ca.MX.sym("scale", 3),
+        ca.MX.sym("omega_max", n),
+        ca.MX.sym("hover", n),
+    ]
+    g, p, pc, x0, xc0, ref, wind, scale, w_max, w_hover = ins
+    health = ca.DM.ones(n)
+    noise = ca.DM.zeros(N_BODY_STATES * loop.inner_per_outer)
+    start = (x0, xc0, ca.DM.zeros(2), ca.DM.zeros(6))
+    out = roll(*start, ref, g, p, pc, wind, health, noise, scale, w_max, w_hover)
+    acc = out[3][:, -1]
+    total = periods * loop.period_time
+    values = ca.vertcat(acc[0] / total, acc[1] / total, acc[2], acc[3] / total)
+    return ca.Function("scenario", ins, [ca.vertcat(values, ca.log(acc[4]) / _RHO)])
+
+
+_DATA_NAMES = ("plants", "p_ctrl", "x0", "xc0", "refs", "winds", "scales", "omega_max", "hover")
+
+
+def _cost_functions(one: ca.Function, data: dict, parallel: str) -> tuple:
+    """``(cost, cost_gradient)`` over all flights, the scenario data as inputs; the flights
+    are mapped (``parallel``: CasADi's ``"serial"`` or ``"thread"``, 2 threads)."""
+    m = data["weights"].size
+    mapped = one.map(m, parallel, 2) if parallel == "thread" else one.map(m, parallel)
+    g = ca.MX.sym("gains", len(GAIN_NAMES))
+    term_weights = ca.MX.sym("term_weights", TERMS)
+    symbols = [ca.MX.sym(name, *np.atleast_2d(data[name].T).T.shape) for name in _DATA_NAMES]
+    weights = ca.MX.sym("weights", m)
+    res = mapped(g, *symbols)
+    sums = res[0:TERMS, :] @ weights
+    j = ca.dot(sums, term_weights)
+    headroom = ca.logsumexp(res[TERMS, :].T * _RHO) / _RHO
+    inputs = [g, term_weights, *symbols, weights]
+    names = ["gains", "term_weights", *_DATA_NAMES, "weights"]
+    cost = ca.Function(
+        "tuning_cost", inputs, [j, headroom, sums], names, ["J", "headroom", "terms"]
+    )
+    # One adjoint seed (the cost only): the headroom soft maximum is reported, not
+    # constrained, so its gradient is not needed.
+    dj = ca.jtimes(j, g, ca.MX.ones(1), True).T
+    cost_gradient = ca.Function(
+        "tuning_cost_grad",
+        inputs,
+        [j, headroom, sums, dj],
+        names,
+        ["J", "headroom", "terms", "dJ"],
+    )
+    return cost, cost_gradient, mapped
+
+
 def build_objective(
     model: Model,
     gains: PidGains,
@@ -207,7 +342,7 @@ def build_objective(
     motors: bool = True,
     objective: str = "itae",
     plants: np.ndarray | None = None,
-    parallel: str = "serial",
+    parallel: str = "thread",
     compiled: bool = False,
 ) -> TuningObjective:
     """Unroll the scenarios on the closed loop of ``model`` as Functions of the gains.
@@ -231,16 +366,18 @@ def build_objective(
         The controller uses the nominal parameters (without drag for a scenario without
         ``aero``).
     parallel : str
-        CasADi ``map`` parallelisation over scenarios and plants (``"serial"``, ``"thread"``).
+        CasADi ``map`` parallelisation over scenarios and plants: ``"thread"`` (2 threads,
+        the default) or ``"serial"``.
     compiled : bool
-        Generate C code of :attr:`TuningObjective.cost` and
-        :attr:`~TuningObjective.cost_gradient` and compile it with
+        Compile the period (:func:`_period_cost`) and its reverse derivative to C with
         :func:`rotoropt._util.codegen.compile_function` (disk cache keyed by the code, so a
-        second run loads the libraries without compiling); otherwise, or without a C
-        compiler, the CasADi virtual machines evaluate them.
+        second run loads the library without compiling); otherwise, or without a C
+        compiler, CasADi's SX virtual machine evaluates it.
     """
     if objective not in ("itae", "ise"):
         raise ValueError(f"objective = {objective!r}: choose 'itae' or 'ise'")
+    if parallel not in ("serial", "thread"):
+        raise ValueError(f"parallel = {parallel!r}: choose 'serial' or 'thread'")
     scenarios = default_scenarios() if scenarios is None else tuple(scenarios)
     if not scenarios:
         raise ValueError("scenarios is empty: give at least one Scenario")
@@ -253,130 +390,22 @@ def build_objective(
         raise ValueError(
             f"plants must be ({nominal.size}, m) parameter vectors, got {plants.shape}"
         )
-    hover = hover_rotor_speeds(model)
-    omega_max = np.asarray(model.omega_max, float).ravel()
-    n = model.n_rotors
-    steps = loop.steps
-    # The wind acts over each physics step from its start (as rotoropt.fly samples it).
-    time = np.arange(periods * steps) * loop.dt
-    period_start = np.arange(periods) * loop.period_time
-    refs, winds, scales, starts, factors, ctrl = [], [], [], [], [], []
-    for sc in scenarios:
-        refs.append(np.asarray(sc.path().sample(period_start).as_array(), float).T)
-        winds.append(sc.wind_at(time).reshape(periods, 3 * steps).T)
-        scales.append([sc.error_scale, sc.yaw_scale, sc.track_after])
-        starts.append(_initial_states(loop, sc, hover))
-        factors.append(plant_factors(model, sc))
-        ctrl.append(nominal * controller_factors(model, sc))
-    roll = _period_cost(loop, objective).mapaccum("unrolled", periods, 4)
-
-    g = ca.MX.sym("gains", len(GAIN_NAMES))
-    p = ca.MX.sym("p", nominal.size)
-    pc = ca.MX.sym("p_ctrl", nominal.size)
-    x_start = ca.MX.sym("x0", loop.sizes.nx)
-    xc_start = ca.MX.sym("xc0", loop.sizes.nc)
-    ref = ca.MX.sym("ref", 11, periods)
-    wind = ca.MX.sym("wind", 3 * steps, periods)
-    scale = ca.MX.sym("scale", 3)
-    w_max = ca.MX.sym("omega_max", n)
-    w_hover = ca.MX.sym("hover", n)
-    out = roll(
-        x_start,
-        xc_start,
-        ca.DM.zeros(2),
-        ca.DM.zeros(6),
-        ref,
-        g,
-        p,
-        pc,
-        wind,
-        ca.DM.ones(n),
-        ca.DM.zeros(N_BODY_STATES * loop.inner_per_outer),
-        scale,
-        w_max,
-        w_hover,
+    times: dict = {}
+    period, is_compiled = _period_function(loop, objective, compiled, times)
+    data = _scenario_data(loop, scenarios, plants, periods)
+    cost, cost_gradient, mapped = _cost_functions(
+        _scenario_function(period, loop, periods), data, parallel
     )
-    acc = out[3][:, -1]
-    total = periods * loop.period_time
-    values = ca.vertcat(acc[0] / total, acc[1] / total, acc[2], acc[3] / total)
-    values = ca.vertcat(values, ca.log(acc[4]) / _RHO)
-    one = ca.Function(
-        "scenario", [g, p, pc, x_start, xc_start, ref, wind, scale, w_max, w_hover], [values]
-    )
-    m = len(scenarios) * plants.shape[1]
-    mapped = one.map(m, parallel)
-    k_plants = plants.shape[1]
-    all_ref = np.hstack([r for r in refs for _ in range(k_plants)])
-    all_wind = np.hstack([w for w in winds for _ in range(k_plants)])
-    all_scale = np.column_stack([s for s in scales for _ in range(k_plants)])
-    all_x0 = np.column_stack([x for x, _ in starts for _ in range(k_plants)])
-    all_xc0 = np.column_stack([xc for _, xc in starts for _ in range(k_plants)])
-    # A scenario's mismatch (and drag switch) scales every plant of the dispersion set.
-    all_p = np.hstack([plants * f[:, None] for f in factors])
-    # The controller's model per flight: nominal, without drag where the scenario has none.
-    all_pc = np.column_stack([c for c in ctrl for _ in range(k_plants)])
-    weights = np.repeat([sc.weight for sc in scenarios], k_plants) / k_plants
-    data = (all_p, all_pc, all_x0, all_xc0, all_ref, all_wind, all_scale, omega_max, hover)
-    data = data + (weights,)
-
-    # The generic Functions: scenario data as inputs.
-    d_p = ca.MX.sym("plants", *all_p.shape)
-    d_pc = ca.MX.sym("p_ctrls", *all_pc.shape)
-    d_ref = ca.MX.sym("refs", *all_ref.shape)
-    d_wind = ca.MX.sym("winds", *all_wind.shape)
-    d_scale = ca.MX.sym("scales", *all_scale.shape)
-    d_x0 = ca.MX.sym("x0s", *all_x0.shape)
-    d_xc0 = ca.MX.sym("xc0s", *all_xc0.shape)
-    d_w = ca.MX.sym("weights", m)
-    term_weights = ca.MX.sym("term_weights", TERMS)
-    res = mapped(g, d_p, d_pc, d_x0, d_xc0, d_ref, d_wind, d_scale, w_max, w_hover)
-    sums = res[0:TERMS, :] @ d_w
-    j = ca.dot(sums, term_weights)
-    headroom = ca.logsumexp(res[TERMS, :].T * _RHO) / _RHO
-    inputs = [g, term_weights, d_p, d_pc, d_x0, d_xc0, d_ref, d_wind, d_scale, w_max]
-    inputs += [w_hover, d_w]
-    names = ["gains", "term_weights", "plants", "p_ctrl", "x0", "xc0", "refs", "winds"]
-    names += ["scales", "omega_max", "hover", "weights"]
-    cost = ca.Function(
-        "tuning_cost", inputs, [j, headroom, sums], names, ["J", "headroom", "terms"]
-    )
-    # One adjoint seed (the cost only): the headroom soft maximum is reported, not
-    # constrained, so its gradient is not needed; a second seed doubled the generated code
-    # and the reverse sweep (docs/tuning.md, "Speed").
-    cost_gradient = ca.Function(
-        "tuning_cost_grad",
-        inputs,
-        [j, headroom, sums, ca.jacobian(j, g)],
-        names,
-        ["J", "headroom", "terms", "dJ"],
-    )
-    times = {"build": _time.perf_counter() - began}
-    compiled = False
-    if compiled and model.symbol is ca.SX and compiler() is not None:
-        timings: dict = {}
-        cost = compile_function(cost, flags=_FLAGS, timings=timings)
-        times["compile_cost"] = timings["generate"] + timings["compile"] + timings["load"]
-        cost_gradient = compile_function(cost_gradient, flags=_FLAGS, timings=timings)
-        times["compile_gradient"] = timings["generate"] + timings["compile"] + timings["load"]
-        compiled = True
-
+    times["build"] = _time.perf_counter() - began - times.get("compile", 0.0)
     # Symbolic Functions of the gains alone (tests, embedding in other expressions).
-    results = mapped(
-        g,
-        ca.DM(all_p),
-        ca.DM(all_pc),
-        ca.DM(all_x0),
-        ca.DM(all_xc0),
-        ca.DM(all_ref),
-        ca.DM(all_wind),
-        ca.DM(all_scale),
-        ca.DM(omega_max),
-        ca.DM(hover),
-    )
-    terms = results[0:TERMS, :] @ ca.DM(weights)
-    labels = tuple(f"headroom {sc.name} (plant {j})" for sc in scenarios for j in range(k_plants))
+    g = ca.MX.sym("gains", len(GAIN_NAMES))
+    results = mapped(g, *(ca.DM(data[name]) for name in _DATA_NAMES))
+    k = plants.shape[1]
+    labels = tuple(f"headroom {sc.name} (plant {j})" for sc in scenarios for j in range(k))
     return TuningObjective(
-        terms=ca.Function("terms", [g], [terms], ["gains"], ["terms"]),
+        terms=ca.Function(
+            "terms", [g], [results[0:TERMS, :] @ ca.DM(data["weights"])], ["gains"], ["terms"]
+        ),
         excess=ca.Function("excess", [g], [results[TERMS, :].T], ["gains"], ["excess"]),
         labels=labels,
         closed_loop=loop,
@@ -385,7 +414,7 @@ def build_objective(
         plants=plants,
         cost=cost,
         cost_gradient=cost_gradient,
-        data=data,
-        compiled=compiled,
+        data=tuple(data[name] for name in (*_DATA_NAMES, "weights")),
+        compiled=is_compiled,
         build_times=times,
     )

@@ -113,29 +113,9 @@ def tuning_problem(
     default is 0 (the D terms) are ``g / scale`` in ``[0, 4]``.
     """
     options = (options or TuningOptions()).with_overrides(**overrides)
-    layout = gain_layout()
     groups = decision_groups(symmetric=options.symmetric, filters=options.filters)
     values = initial.vector()
-    mapping = np.zeros((len(GAIN_NAMES), len(groups)))
-    base = values.copy()
-    lower, upper = np.zeros(len(groups)), np.zeros(len(groups))
-    log = np.zeros(len(groups), bool)
-    factor = options.bound_factor
-    for j, group in enumerate(groups):
-        k = [layout.index(name) for name in group]
-        start = float(np.mean(values[k]))
-        term = group[0].rsplit("_", 1)[0]
-        scale = start if start > 0 else _ZERO_SCALE.get(term, 1.0)
-        base[k] = 0.0
-        mapping[k, j] = scale
-        lo = max(layout.lower[k].max(), start / factor if start > 0 else 0.0)
-        hi = min(layout.upper[k].min(), start * factor if start > 0 else 4 * scale)
-        if start > 0:
-            log[j] = True
-            lower[j], upper[j] = np.log(lo / scale), np.log(hi / scale)
-        else:
-            lower[j], upper[j] = lo / scale, hi / scale
-    plants = dispersions(model) if options.robust else None
+    mapping, base, lower, upper, log = _decision_layout(groups, values, options.bound_factor)
     built = build_objective(
         model,
         initial,
@@ -144,30 +124,16 @@ def tuning_problem(
         dt=options.dt,
         motors=options.motors,
         objective=options.objective,
-        plants=plants,
+        plants=dispersions(model) if options.robust else None,
         compiled=options.compiled,
     )
     simulation = SimulationFunction(built, base, mapping, options.term_weights, log)
     theta = ca.MX.sym("theta", len(groups))
     cost = ca.Function("cost", [theta], [simulation(theta)])
-    # The Ms constraints as one SX Function of theta (the gain mapping inlined), so that
-    # ipopt's constraint Jacobian is an SX Jacobian of 16 columns, not a forward sweep of
-    # the gains' Function through an MX call: 0.12 s -> a few ms per iteration.
-    theta_sx = ca.SX.sym("theta", len(groups))
-    unscaled = ca.vertcat(
-        *[ca.exp(theta_sx[j]) if log[j] else theta_sx[j] for j in range(len(groups))]
-    )
-    gains = ca.DM(base) + ca.DM(mapping) @ unscaled
     system = linearize(model, trim(model), inputs="wrench")
     lag = _motor_lag(model, values) if options.motors else 0.0
     channels = hover_channels(system, initial, motor_lag=lag)
-    constraint, g_upper, labels = None, np.zeros(0), ()
-    if options.ms_max is not None:
-        sensitivity, labels, _ = input_sensitivity_function(
-            channels, system, len(GAIN_NAMES), points=options.ms_points
-        )
-        constraint = ca.Function("ms", [theta_sx], [sensitivity(gains)])
-        g_upper = np.full(len(labels), float(options.ms_max) / _MS_SAFETY)
+    constraint, g_upper, labels = _ms_constraint(channels, system, base, mapping, log, options)
     return Problem(
         groups,
         mapping,
@@ -184,6 +150,52 @@ def tuning_problem(
         options,
         log,
     )
+
+
+def _decision_layout(groups, values: np.ndarray, factor: float) -> tuple:
+    """``(mapping, base, lower, upper, log)`` of the decision vector: one column of
+    ``mapping`` per group, its scale the group's initial value (log-gain) or
+    :data:`_ZERO_SCALE` (a gain at 0), bounded by ``factor`` and the layout bounds."""
+    layout = gain_layout()
+    mapping = np.zeros((len(GAIN_NAMES), len(groups)))
+    base = values.copy()
+    lower, upper = np.zeros(len(groups)), np.zeros(len(groups))
+    log = np.zeros(len(groups), bool)
+    for j, group in enumerate(groups):
+        k = [layout.index(name) for name in group]
+        start = float(np.mean(values[k]))
+        term = group[0].rsplit("_", 1)[0]
+        scale = start if start > 0 else _ZERO_SCALE.get(term, 1.0)
+        base[k] = 0.0
+        mapping[k, j] = scale
+        lo = max(layout.lower[k].max(), start / factor if start > 0 else 0.0)
+        hi = min(layout.upper[k].min(), start * factor if start > 0 else 4 * scale)
+        if start > 0:
+            log[j] = True
+            lower[j], upper[j] = np.log(lo / scale), np.log(hi / scale)
+        else:
+            lower[j], upper[j] = lo / scale, hi / scale
+    return mapping, base, lower, upper, log
+
+
+def _ms_constraint(channels, system, base, mapping, log, options: TuningOptions) -> tuple:
+    """``(theta -> |S_in| on the grid, upper bounds, labels)``, or ``(None, [], ())``
+    without ``ms_max``.
+
+    One SX Function of theta (the gain mapping inlined), so that ipopt's constraint
+    Jacobian is an SX Jacobian of 16 columns, not a forward sweep of the gains' Function
+    through an MX call: 0.12 s -> a few ms per iteration."""
+    if options.ms_max is None:
+        return None, np.zeros(0), ()
+    n = mapping.shape[1]
+    theta = ca.SX.sym("theta", n)
+    unscaled = ca.vertcat(*[ca.exp(theta[j]) if log[j] else theta[j] for j in range(n)])
+    gains = ca.DM(base) + ca.DM(mapping) @ unscaled
+    sensitivity, labels, _ = input_sensitivity_function(
+        channels, system, len(GAIN_NAMES), points=options.ms_points
+    )
+    constraint = ca.Function("ms", [theta], [sensitivity(gains)])
+    return constraint, np.full(len(labels), float(options.ms_max) / _MS_SAFETY), labels
 
 
 def _motor_lag(model: Model, gains: np.ndarray) -> float:

@@ -31,7 +31,7 @@ from rotoropt.pid._gains_file import save_gains
 from rotoropt.pid._margins import LoopMargins, loop_margins
 from rotoropt.pid._margins_input import InputMargins, input_margins
 from rotoropt.sim._setup import resolve_model
-from rotoropt.tuning._nlp import Progress, minimise
+from rotoropt.tuning._nlp import Progress, Solution, minimise
 from rotoropt.tuning._options import TuningOptions
 from rotoropt.tuning._problem import decision_groups, tuning_problem
 from rotoropt.vehicle._parts import Vehicle
@@ -178,10 +178,36 @@ def tune_pid(
     model = resolve_model(vehicle)
     initial = default_gains(model, dt=options.dt) if initial is None else initial
     problem = tuning_problem(model, initial, options)
-    theta0 = problem.theta_of(initial)
+    solution = _solve(problem, problem.theta_of(initial), options, progress)
+    tuned = PidGains.from_vector(
+        problem.gains(solution.x), outer_rate=initial.outer_rate, inner_rate=initial.inner_rate
+    )
+    return TuningResult(
+        gains=tuned,
+        initial_gains=initial,
+        cost=solution.cost,
+        initial_cost=solution.initial_cost,
+        success=solution.success,
+        converged=solution.converged,
+        status=solution.status,
+        feasible=solution.feasible,
+        message=solution.message,
+        history=solution.history,
+        **_margins(problem, initial, tuned),
+        wall_time=time.perf_counter() - began,
+        solve_time=solution.wall_time,
+        iterations=solution.iterations,
+        decision_names=tuple("=".join(g) for g in problem.groups),
+        options={"vehicle": model.vehicle.name, **options.to_dict()},
+        **_terms(problem, solution.x, problem.theta_of(initial)),
+    )
+
+
+def _solve(problem, theta0: np.ndarray, options: TuningOptions, progress) -> Solution:
+    """ipopt on the problem from ``theta0``, with the convergence settings of ``options``."""
     solver = {"ipopt.limited_memory_max_history": 30, **options.ipopt_options}
     solver.update(options.solver_options or {})
-    solution = minimise(
+    return minimise(
         problem.cost,
         theta0,
         problem.lower,
@@ -196,9 +222,11 @@ def tune_pid(
         seed=options.seed,
         solver_options=solver,
     )
-    tuned = PidGains.from_vector(
-        problem.gains(solution.x), outer_rate=initial.outer_rate, inner_rate=initial.inner_rate
-    )
+
+
+def _margins(problem, initial: PidGains, tuned: PidGains) -> dict:
+    """Per-loop margins (python-control) and the margins at the plant input, before and
+    after: the :class:`TuningResult` fields by name."""
     with warnings.catch_warnings():
         # Polynomial arithmetic of python-control on tiny inertias warns about conditioning;
         # the margins are cross-checked against the CasADi route in the tests.
@@ -207,34 +235,23 @@ def tune_pid(
         before = loop_margins(problem.channels, problem.system, initial.vector())
     at_input, disk = input_margins(problem.channels, problem.system, tuned.vector())
     at_input0, disk0 = input_margins(problem.channels, problem.system, initial.vector())
-    _, headroom, terms = problem.simulation.values(
-        np.clip(solution.x, problem.lower, problem.upper)
-    )
+    return {
+        "margins": margins,
+        "initial_margins": before,
+        "input_margins": at_input,
+        "initial_input_margins": at_input0,
+        "disk_margin": disk,
+        "initial_disk_margin": disk0,
+    }
+
+
+def _terms(problem, theta: np.ndarray, theta0: np.ndarray) -> dict:
+    """The cost terms and the headroom soft maximum at the tuned and the initial point."""
+    _, headroom, terms = problem.simulation.values(np.clip(theta, problem.lower, problem.upper))
     _, headroom0, terms0 = problem.simulation.values(theta0)
-    return TuningResult(
-        gains=tuned,
-        initial_gains=initial,
-        cost=solution.cost,
-        initial_cost=solution.initial_cost,
-        success=solution.success,
-        converged=solution.converged,
-        status=solution.status,
-        feasible=solution.feasible,
-        message=solution.message,
-        history=solution.history,
-        margins=margins,
-        initial_margins=before,
-        input_margins=at_input,
-        initial_input_margins=at_input0,
-        disk_margin=disk,
-        initial_disk_margin=disk0,
-        wall_time=time.perf_counter() - began,
-        solve_time=solution.wall_time,
-        iterations=solution.iterations,
-        decision_names=tuple("=".join(g) for g in problem.groups),
-        options={"vehicle": model.vehicle.name, **options.to_dict()},
-        terms=dict(zip(TERM_NAMES, map(float, terms), strict=True)),
-        initial_terms=dict(zip(TERM_NAMES, map(float, terms0), strict=True)),
-        headroom=float(headroom),
-        initial_headroom=float(headroom0),
-    )
+    return {
+        "terms": dict(zip(TERM_NAMES, map(float, terms), strict=True)),
+        "initial_terms": dict(zip(TERM_NAMES, map(float, terms0), strict=True)),
+        "headroom": float(headroom),
+        "initial_headroom": float(headroom0),
+    }
