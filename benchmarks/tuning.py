@@ -5,8 +5,9 @@ roll = pitch and north = east) with :class:`rotoropt.tuning.TuningOptions`' defa
 scenarios at 500 Hz, ITAE, Ms <= 1.7, robust off, ipopt to convergence), timed with
 ``time.perf_counter`` around the whole :func:`rotoropt.tune_pid` call:
 
-* cold cache: a fresh, empty ``ROTOROPT_CACHE_DIR``, so the scenario cost and its gradient
-  are generated and compiled (gcc -O1);
+* cold cache: a fresh, empty ``ROTOROPT_CACHE_DIR``, so the closed-loop period with its
+  cost terms and its reverse derivative are generated and compiled (gcc -O1; one library,
+  the scenarios are unrolled around it by an MX ``mapaccum``);
 * warm cache: the same folder again, so the libraries are loaded without compiling.
 
 Also the time of one cost evaluation (all scenarios) and of one cost + gradient. The

@@ -27,7 +27,7 @@ again from the gains files; ``--markdown-only`` rewrites the page from the JSON.
 
 The short setting (default, for CI) tunes the Crazyflie on 1 s scenarios with a few
 iterations and flies shortened checks; ``--full`` tunes four presets with the defaults
-(five 3 s scenarios at 500 Hz).
+(six 3 s scenarios at 500 Hz).
 """
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SHORT_OUT = "tune-pid-short"
 DT = 2e-3  # 500 Hz physics, as in the tuning objective
 # The tuner's settings: TuningOptions' defaults (what `rotoropt tune` uses) in the full
-# setting; 1 s scenarios and 6 iterations in the short one.
+# setting; 1 s scenarios and 6 iterations, uncompiled, in the short one.
 FULL = {
     "presets": ("crazyflie", "hummingbird", "racer-5in", "hexacopter"),
     "options": rotoropt.tuning.TuningOptions(dt=DT),
@@ -61,7 +61,9 @@ FULL = {
 }
 SHORT = {
     "presets": ("crazyflie",),
-    "options": rotoropt.tuning.TuningOptions(dt=DT, duration=1.0, max_iter=6),
+    # On the SX virtual machine: a cold cache would compile the period library (~25 s of
+    # CPU) for a run that needs a few simulations; CI runs this setting.
+    "options": rotoropt.tuning.TuningOptions(dt=DT, duration=1.0, max_iter=6, compiled=False),
     "nelder_mead": 40,
     "differential_evolution": 0,
     "fly": 2.0,

@@ -162,3 +162,23 @@ def test_generated_code_never_lands_in_the_working_directory(tmp_path, monkeypat
         sources = list(pool.map(_codegen.generate_code, functions))
     assert all(f"square_{k}" in source for k, source in enumerate(sources))
     assert list(tmp_path.iterdir()) == [] and Path.cwd() == tmp_path
+
+
+def test_compiled_reverse_derivative_differentiates_the_loaded_function():
+    """``reverse=True`` puts ``adj1_<name>`` in the library: the loaded Function's gradient
+    inside an MX mapaccum (as the tuner unrolls its period) is the SX one to rounding,
+    and without it the loaded Function cannot be differentiated."""
+    x, p = ca.SX.sym("x", 2), ca.SX.sym("p")
+    step_fn = ca.Function("rev_check", [x, p], [ca.vertcat(ca.sin(x[1]) * p, x[0] * x[1])])
+    q = ca.MX.sym("q")
+
+    def gradient(f):
+        roll = f.mapaccum("roll", 5, 1)
+        out = roll(ca.DM([0.3, 0.7]), ca.repmat(q, 1, 5))[:, -1]
+        return ca.Function("g", [q], [ca.gradient(ca.sum1(out), q)])(1.3)
+
+    loaded = _codegen.compile_function(step_fn, reverse=True)
+    assert float(gradient(loaded)) == pytest.approx(float(gradient(step_fn)), rel=1e-12)
+    plain = _codegen.compile_function(step_fn)
+    with pytest.raises(RuntimeError, match="Derivatives cannot be calculated"):
+        gradient(plain)

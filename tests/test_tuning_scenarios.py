@@ -12,9 +12,9 @@ from rotoropt.tuning._objective import _initial_states, build_objective
 from rotoropt.tuning._scenarios import Scenario, default_scenarios, plant_factors
 
 
-def test_default_scenarios_cover_every_loop_in_five_flights():
+def test_default_scenarios_cover_every_loop_in_six_flights():
     scenarios = {s.name: s for s in default_scenarios()}
-    assert len(scenarios) == 5
+    assert len(scenarios) == 6
     # A 1 m step along the diagonal: both horizontal axes at once, normalised by 1 m.
     diagonal = scenarios["step north-east"]
     assert np.linalg.norm(diagonal.target) == pytest.approx(1.0)
@@ -28,6 +28,11 @@ def test_default_scenarios_cover_every_loop_in_five_flights():
     assert circle.reference is not None and circle.track_after == 1.0
     heavy = scenarios["circle, mass +20 %"]
     assert heavy.mismatch.mass_scale == 1.2
+    # The fast circle asks more sideways acceleration than the 35 deg tilt limit gives.
+    tilt = scenarios["circle at the tilt limit"]
+    t = np.array([2.0])
+    acceleration = np.asarray(tilt.reference.sample(t).as_array(), float)[0, 6:8]
+    assert np.linalg.norm(acceleration) > 1.2 * 9.81 * math.tan(math.radians(35.0))
     # Every scenario flies the preset's own aerodynamics (issue 13, point 4).
     assert all(s.aero for s in scenarios.values())
 

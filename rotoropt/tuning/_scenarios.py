@@ -8,8 +8,9 @@ wind and a plant that differs from the controller's model (``mismatch``, applied
 plant parameter vector only). The tracking error counts from ``track_after`` on.
 
 The default scenarios (:func:`default_scenarios`) are a diagonal step, a vertical step with
-a yaw step, a gust in a steady wind, and two scenarios of what users fly: a 1 m circle at
-0.2 Hz and the same circle with a plant 20 % heavier than the controller's model. A
+a yaw step, a gust in a steady wind, and three scenarios of what users fly: a 1 m circle at
+0.2 Hz, the same circle with a plant 20 % heavier than the controller's model, and a fast
+circle beyond the tilt limit. A
 set-point-only objective drives the integral gains to zero on these integrating plants
 (docs/tuning.md, "Off-objective checks"); the mass error and the wind are steady loads that
 only integral action removes.
@@ -110,6 +111,15 @@ class Scenario:
 _CIRCLE = dict(radius=1.0, period=5.0, center=(-1.0, 0.0, 0.0), ramp=1.0)
 _TRACK_SCALE = 0.02
 _LOAD_SCALE = 0.25
+# A circle beyond the tilt limit: 1 m at 2 s asks 9.9 m/s^2 sideways, 1.4 times what a
+# 35 deg tilt gives (g tan 35 deg = 6.9 m/s^2). In saturation stiff outer loops make the
+# vehicle swing across the path: with the tuned gains of the five-scenario objective
+# (vel_p_xy at 5x its default) the Crazyflie's RMSE after the ramp was 1.43 m against
+# 0.72 m with the defaults, and the held-out figure-eight at the tilt limit failed on every
+# preset. The error is in metres (scale 1 m), weight 1: weight 2 brought the Crazyflie's
+# figure-eight within 10 % of the defaults (551 against 509 mm) but put pos_p_xy at its
+# bound and made its 2 m step settle 45 % later (docs/development.md).
+_TILT_CIRCLE = dict(radius=1.0, period=2.0, center=(-1.0, 0.0, 0.0), ramp=1.0)
 # Hover in a constant wind from t = 0 (through the rotor drag a steady horizontal force,
 # which only the velocity integrators remove) with a (1 - cos) gust on top.
 _WIND = (2.0, 2.0, 0.0)
@@ -117,9 +127,10 @@ _GUST = dict(amplitude=(2.0, 3.0, 0.0), start=0.5, duration=1.0)
 
 
 def default_scenarios() -> tuple[Scenario, ...]:
-    """Five scenarios (docs/tuning.md), all with the preset's own aerodynamics: a 1 m step
+    """Six scenarios (docs/tuning.md), all with the preset's own aerodynamics: a 1 m step
     north-east; a 1 m step up with a 90 deg yaw step; a gust in a steady wind; a 1 m circle
-    at 0.2 Hz; the same circle with a plant 20 % heavier than the controller's model.
+    at 0.2 Hz; the same circle with a plant 20 % heavier than the controller's model; a
+    1 m circle at 0.5 Hz, beyond the tilt limit.
 
     The eight of the previous objective (steps north, east, up and in yaw, a gust, a steady
     wind, the two circles) flown in five: with roll = pitch and north = east tied the
@@ -142,6 +153,17 @@ def default_scenarios() -> tuple[Scenario, ...]:
             mismatch=Mismatch(mass_scale=1.2),
             track_after=_CIRCLE["ramp"],
             scale=_LOAD_SCALE,
+        ),
+        Scenario(
+            "circle at the tilt limit",
+            reference=circle(
+                _TILT_CIRCLE["radius"],
+                _TILT_CIRCLE["period"],
+                center=_TILT_CIRCLE["center"],
+                ramp=_TILT_CIRCLE["ramp"],
+            ),
+            track_after=_TILT_CIRCLE["ramp"],
+            scale=1.0,
         ),
     )
 
