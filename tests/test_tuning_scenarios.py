@@ -8,7 +8,8 @@ import pytest
 import rotoropt
 from rotoropt.pid._law import state_slices
 from rotoropt.sim._closed_loop import ClosedLoop
-from rotoropt.tuning._objective import _initial_states, build_objective
+from rotoropt.tuning._flights import _initial_states
+from rotoropt.tuning._objective import build_objective
 from rotoropt.tuning._scenarios import Scenario, default_scenarios, plant_factors
 
 

@@ -91,52 +91,64 @@ def tune_derivative_free(
     if max_evaluations < 2:
         raise ValueError(f"max_evaluations = {max_evaluations!r}: need at least 2")
     began = time.perf_counter()
-    lower, upper = problem.lower, problem.upper
     theta0 = problem.theta_of(initial)
-    n_ms = problem.upper_g.size
-    ms_bound = problem.upper_g
-    count = [0]
-    best = {"x": theta0, "f": np.inf}
-    history: list[tuple[int, float, float]] = []
-
-    def charged(theta: np.ndarray) -> float:
-        if count[0] >= max_evaluations:
-            raise _Stop
-        theta = np.clip(np.asarray(theta, float), lower, upper)
-        count[0] += 1
-        cost = problem.simulation.values(theta)[0]
-        violation = 0.0
-        if n_ms:
-            ms = np.asarray(problem.constraint_ms(theta), float).ravel()
-            violation += float(np.sum(np.maximum(ms - ms_bound, 0.0)))
-        if violation <= 1e-9 and cost < best["f"]:
-            best.update(x=theta.copy(), f=cost)
-            history.append((count[0], cost, time.perf_counter() - began))
-            if progress is not None:
-                progress(count[0], cost, time.perf_counter() - began)
-        if not np.isfinite(cost):
-            return 1e3 * _PENALTY
-        return cost if violation <= 1e-9 else cost + _PENALTY * (1.0 + violation)
-
+    charged = _Charged(problem, max_evaluations, progress, began)
     initial_cost = problem.simulation.values(theta0)[0]
     search = _nelder_mead if method == "nelder-mead" else _differential_evolution
     with contextlib.suppress(_Stop):  # the budget is spent
         search(charged, problem, theta0, max_evaluations, seed)
+    found = charged.best_x is not None
     gains = initial
-    if np.isfinite(best["f"]):
+    if found:
         gains = PidGains.from_vector(
-            problem.gains(best["x"]), outer_rate=initial.outer_rate, inner_rate=initial.inner_rate
+            problem.gains(charged.best_x),
+            outer_rate=initial.outer_rate,
+            inner_rate=initial.inner_rate,
         )
     return BaselineResult(
         method=method,
         gains=gains,
-        cost=float(best["f"]) if np.isfinite(best["f"]) else float(initial_cost),
+        cost=float(charged.best_f) if found else float(initial_cost),
         initial_cost=float(initial_cost),
-        evaluations=count[0],
+        evaluations=charged.count,
         wall_time=time.perf_counter() - began,
-        history=tuple(history),
-        feasible=bool(np.isfinite(best["f"])),
+        history=tuple(charged.history),
+        feasible=found,
     )
+
+
+class _Charged:
+    """The searches' objective: the cost, plus ``10 (1 + sum of Ms violations)`` at an
+    infeasible point; keeps the best feasible point and stops (``_Stop``) when the budget
+    of simulations is spent."""
+
+    def __init__(self, problem, budget: int, progress, began: float):
+        self.problem, self.budget, self.progress, self.began = problem, budget, progress, began
+        self.count = 0
+        self.best_x: np.ndarray | None = None
+        self.best_f = np.inf
+        self.history: list[tuple[int, float, float]] = []
+
+    def __call__(self, theta: np.ndarray) -> float:
+        problem = self.problem
+        if self.count >= self.budget:
+            raise _Stop
+        theta = np.clip(np.asarray(theta, float), problem.lower, problem.upper)
+        self.count += 1
+        cost = problem.simulation.values(theta)[0]
+        violation = 0.0
+        if problem.upper_g.size:
+            ms = np.asarray(problem.constraint_ms(theta), float).ravel()
+            violation += float(np.sum(np.maximum(ms - problem.upper_g, 0.0)))
+        if violation <= 1e-9 and cost < self.best_f:
+            self.best_x, self.best_f = theta.copy(), cost
+            elapsed = time.perf_counter() - self.began
+            self.history.append((self.count, cost, elapsed))
+            if self.progress is not None:
+                self.progress(self.count, cost, elapsed)
+        if not np.isfinite(cost):
+            return 1e3 * _PENALTY
+        return cost if violation <= 1e-9 else cost + _PENALTY * (1.0 + violation)
 
 
 def _nelder_mead(charged, problem, theta0: np.ndarray, budget: int, seed: int) -> None:

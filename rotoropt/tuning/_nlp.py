@@ -186,37 +186,14 @@ def minimise(
     initial_cost = float(f0[0])
     if not np.isfinite(initial_cost):
         raise ValueError(f"the objective at the initial guess is {initial_cost}; check the inputs")
-    options = {
-        "ipopt.print_level": 0,
-        "print_time": False,
-        "ipopt.sb": "yes",
-        "ipopt.max_iter": max_iter,
-        "ipopt.tol": tol,
-        "ipopt.acceptable_tol": 10 * tol,
-        "ipopt.hessian_approximation": "limited-memory",
-        "iteration_callback": _Monitor(n, m, record),
-        "iteration_callback_ignore_errors": False,
-    }
-    options.update(solver_options or {})
+    options = _ipopt_options(max_iter, tol, _Monitor(n, m, record), solver_options)
     solver = ca.nlpsol("tune", "ipopt", {"x": x, "f": objective(x), "g": g}, options)
     rng = np.random.default_rng(seed)
     starts = [x0] + [
         np.clip(x0 + rng.uniform(-spread, spread, n), lower, upper) for _ in range(multi_start - 1)
     ]
-    converged, iterations, status, x_last = [], 0, "", x0
-    for k, start in enumerate(starts):
-        record.start, record.iteration = k, 0
-        out = solver(x0=start, lbx=lower, ubx=upper, ubg=g_upper, lbg=-np.inf)
-        stats = solver.stats()
-        iterations += int(stats.get("iter_count", 0))
-        status = str(stats.get("return_status", ""))
-        x_last = np.asarray(out["x"], float).ravel()
-        fk, gk = (np.asarray(v, float).ravel() for v in cost_fun(x_last))
-        if stats.get("success", False) and record.feasible(gk):
-            converged.append((float(fk[0]), x_last, status))
-        # The returned point counts like any iterate (ipopt may stop between callbacks).
-        record.start = k
-        record(x_last, float(fk[0]), gk)
+    bounds = {"lbx": lower, "ubx": upper, "ubg": g_upper, "lbg": -np.inf}
+    converged, iterations, status, x_last = _run_starts(solver, starts, bounds, cost_fun, record)
     if converged:
         status = min(converged, key=lambda c: c[0])[2]
     # ipopt relaxes the bounds by bound_relax_factor (1e-8): a gain bounded at 0 may come back
@@ -243,6 +220,43 @@ def minimise(
         converged=bool(converged),
         status=status,
     )
+
+
+def _ipopt_options(max_iter: int, tol: float, monitor, extra: dict | None) -> dict:
+    """Quiet ipopt with a limited-memory Hessian and the iteration callback, ``extra`` over."""
+    options = {
+        "ipopt.print_level": 0,
+        "print_time": False,
+        "ipopt.sb": "yes",
+        "ipopt.max_iter": max_iter,
+        "ipopt.tol": tol,
+        "ipopt.acceptable_tol": 10 * tol,
+        "ipopt.hessian_approximation": "limited-memory",
+        "iteration_callback": monitor,
+        "iteration_callback_ignore_errors": False,
+    }
+    options.update(extra or {})
+    return options
+
+
+def _run_starts(solver, starts, bounds: dict, cost_fun, record) -> tuple:
+    """ipopt from every start: ``(converged, iterations, status, last x)``, ``converged``
+    the ``(cost, x, status)`` of every start that converged at a feasible point."""
+    converged, iterations, status, x_last = [], 0, "", starts[0]
+    for k, start in enumerate(starts):
+        record.start, record.iteration = k, 0
+        out = solver(x0=start, **bounds)
+        stats = solver.stats()
+        iterations += int(stats.get("iter_count", 0))
+        status = str(stats.get("return_status", ""))
+        x_last = np.asarray(out["x"], float).ravel()
+        fk, gk = (np.asarray(v, float).ravel() for v in cost_fun(x_last))
+        if stats.get("success", False) and record.feasible(gk):
+            converged.append((float(fk[0]), x_last, status))
+        # The returned point counts like any iterate (ipopt may stop between callbacks).
+        record.start = k
+        record(x_last, float(fk[0]), gk)
+    return converged, iterations, status, x_last
 
 
 def _checked_start(x0, lower, upper, multi_start: int) -> tuple:

@@ -38,19 +38,16 @@ import casadi as ca
 import numpy as np
 
 from rotoropt._util.codegen import compile_function, compiler
-from rotoropt.analysis._allocation import hover_rotor_speeds
 from rotoropt.model._model import Model
 from rotoropt.physics._rigid_body import N_BODY_STATES
 from rotoropt.pid._gains import GAIN_NAMES, PidGains
 from rotoropt.pid._law import state_slices
 from rotoropt.sim._closed_loop import ClosedLoop
-from rotoropt.sim._setup import initial_controller_state, initial_state, start_row
+from rotoropt.tuning._flights import DATA_NAMES, scenario_data
 from rotoropt.tuning._scenarios import (
     Scenario,
-    controller_factors,
     default_scenarios,
     dispersions,
-    plant_factors,
 )
 
 __all__ = ["Scenario", "TuningObjective", "build_objective", "default_scenarios", "dispersions"]
@@ -65,17 +62,6 @@ DEFAULT_TERM_WEIGHTS = (1.0, 1.0, 0.05, 1.0)
 # -O1 keeps the cold compile of the large libraries (the unrolled loop and its reverse
 # sweep) short: ~18 s for the 5 s scenarios, docs/tuning.md.
 _FLAGS = ("-O1", "-ffp-contract=off", "-shared", "-fPIC")
-
-
-def _initial_states(
-    loop: ClosedLoop, scenario: Scenario, hover: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Plant and controller state: hover at the reference's start, as :func:`rotoropt.fly`
-    starts (the previous acceleration feed-forward is the reference's at t = 0)."""
-    path = scenario.path()
-    row = start_row(path, np.asarray(path.sample(np.zeros(1)).as_array(), float)[0])
-    x0 = initial_state(loop.model, None, row, loop.motors)
-    return x0, initial_controller_state(loop, x0, row, hover)
 
 
 def _step_terms(loop: ClosedLoop, k: int, column, command, speed, previous, ref, scale, limits):
@@ -210,49 +196,6 @@ class TuningObjective:
         )
 
 
-def _scenario_data(loop: ClosedLoop, scenarios, plants: np.ndarray, periods: int) -> dict:
-    """The numeric inputs of every flight (scenario x plant), one column per flight:
-    plants, controller models, initial states, references, winds, error scales, weights."""
-    model = loop.model
-    nominal = model.parameters.values
-    hover = hover_rotor_speeds(model)
-    k = plants.shape[1]
-    # The wind acts over each physics step from its start (as rotoropt.fly samples it).
-    time = np.arange(periods * loop.steps) * loop.dt
-    period_start = np.arange(periods) * loop.period_time
-    starts = [_initial_states(loop, sc, hover) for sc in scenarios]
-
-    def each(values) -> np.ndarray:  # one column per scenario, repeated for every plant
-        return np.column_stack([v for v in values for _ in range(k)])
-
-    return {
-        # A scenario's mismatch (and drag switch) scales every plant of the dispersion set.
-        "plants": np.hstack([plants * plant_factors(model, sc)[:, None] for sc in scenarios]),
-        # The controller's model per flight: nominal, without drag where the scenario has none.
-        "p_ctrl": each(nominal * controller_factors(model, sc) for sc in scenarios),
-        "x0": each(x for x, _ in starts),
-        "xc0": each(xc for _, xc in starts),
-        "refs": np.hstack(
-            [
-                np.asarray(sc.path().sample(period_start).as_array(), float).T
-                for sc in scenarios
-                for _ in range(k)
-            ]
-        ),
-        "winds": np.hstack(
-            [
-                sc.wind_at(time).reshape(periods, 3 * loop.steps).T
-                for sc in scenarios
-                for _ in range(k)
-            ]
-        ),
-        "scales": each([sc.error_scale, sc.yaw_scale, sc.track_after] for sc in scenarios),
-        "omega_max": np.asarray(model.omega_max, float).ravel(),
-        "hover": hover,
-        "weights": np.repeat([sc.weight for sc in scenarios], k) / k,
-    }
-
-
 def _period_function(loop: ClosedLoop, objective: str, compiled: bool, times: dict):
     """The period with its cost terms, compiled with its reverse derivative when asked
     (and a C compiler exists); ``(function, is_compiled)``.
@@ -298,9 +241,6 @@ def _scenario_function(period: ca.Function, loop: ClosedLoop, periods: int) -> c
     return ca.Function("scenario", ins, [ca.vertcat(values, ca.log(acc[4]) / _RHO)])
 
 
-_DATA_NAMES = ("plants", "p_ctrl", "x0", "xc0", "refs", "winds", "scales", "omega_max", "hover")
-
-
 def _cost_functions(one: ca.Function, data: dict, parallel: str) -> tuple:
     """``(cost, cost_gradient)`` over all flights, the scenario data as inputs; the flights
     are mapped (``parallel``: CasADi's ``"serial"`` or ``"thread"``, 2 threads)."""
@@ -308,14 +248,14 @@ def _cost_functions(one: ca.Function, data: dict, parallel: str) -> tuple:
     mapped = one.map(m, parallel, 2) if parallel == "thread" else one.map(m, parallel)
     g = ca.MX.sym("gains", len(GAIN_NAMES))
     term_weights = ca.MX.sym("term_weights", TERMS)
-    symbols = [ca.MX.sym(name, *np.atleast_2d(data[name].T).T.shape) for name in _DATA_NAMES]
+    symbols = [ca.MX.sym(name, *np.atleast_2d(data[name].T).T.shape) for name in DATA_NAMES]
     weights = ca.MX.sym("weights", m)
     res = mapped(g, *symbols)
     sums = res[0:TERMS, :] @ weights
     j = ca.dot(sums, term_weights)
     headroom = ca.logsumexp(res[TERMS, :].T * _RHO) / _RHO
     inputs = [g, term_weights, *symbols, weights]
-    names = ["gains", "term_weights", *_DATA_NAMES, "weights"]
+    names = ["gains", "term_weights", *DATA_NAMES, "weights"]
     cost = ca.Function(
         "tuning_cost", inputs, [j, headroom, sums], names, ["J", "headroom", "terms"]
     )
@@ -392,14 +332,14 @@ def build_objective(
         )
     times: dict = {}
     period, is_compiled = _period_function(loop, objective, compiled, times)
-    data = _scenario_data(loop, scenarios, plants, periods)
+    data = scenario_data(loop, scenarios, plants, periods)
     cost, cost_gradient, mapped = _cost_functions(
         _scenario_function(period, loop, periods), data, parallel
     )
     times["build"] = _time.perf_counter() - began - times.get("compile", 0.0)
     # Symbolic Functions of the gains alone (tests, embedding in other expressions).
     g = ca.MX.sym("gains", len(GAIN_NAMES))
-    results = mapped(g, *(ca.DM(data[name]) for name in _DATA_NAMES))
+    results = mapped(g, *(ca.DM(data[name]) for name in DATA_NAMES))
     k = plants.shape[1]
     labels = tuple(f"headroom {sc.name} (plant {j})" for sc in scenarios for j in range(k))
     return TuningObjective(
@@ -414,7 +354,7 @@ def build_objective(
         plants=plants,
         cost=cost,
         cost_gradient=cost_gradient,
-        data=tuple(data[name] for name in (*_DATA_NAMES, "weights")),
+        data=tuple(data[name] for name in (*DATA_NAMES, "weights")),
         compiled=is_compiled,
         build_times=times,
     )
