@@ -13,10 +13,12 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
+from ._setup import check_flight_arguments
 from ._sweep_exec import describe_scheduler, run_tasks
 from ._sweep_run import Task
 from ._sweep_spec import Dispersion, SweepCase, sample_draws
@@ -144,71 +146,39 @@ def sweep(
         NaN for a diverged flight), ``status`` (0 ok, 1 diverged, 2 lost),
         ``failure_time`` and ``retried`` (per case; ``attrs["retried_cases"]``).
     """
-    from rotoropt.sim._setup import check_flight_arguments
-
     began = time.perf_counter()
-    cases = list(cases)
-    if not cases or not all(isinstance(c, SweepCase) for c in cases):
-        raise ValueError("cases must be a non-empty list of SweepCase (see sweep_grid)")
+    dt, output_dt = _grid(dt, output_dt)
+    cases = _check_cases(cases, dt)
     indices = _samples(samples)
     dispersion = Dispersion() if dispersion is None else dispersion
     if not isinstance(dispersion, Dispersion):
         raise ValueError(f"dispersion = {dispersion!r}: expected a Dispersion or None")
     seed = _count(seed, "seed", 0)
-    dt, output_dt = _positive(dt, "dt"), _positive(output_dt, "output_dt")
-    ratio = output_dt / dt
-    if not np.isclose(ratio, round(ratio), rtol=1e-9, atol=0.0) or round(ratio) < 1:
-        raise ValueError(f"output_dt = {output_dt:g} s is not a whole multiple of dt = {dt:g} s")
     lost_distance = _positive(lost_distance, "lost_distance")
     threads = _count(threads, "threads")
     retries = _count(retries, "retries", 0)
     if chunk is not None:
         chunk = _count(chunk, "chunk")
-    for k, case in enumerate(cases):
-        try:
-            check_flight_arguments(case.duration, dt, case.disturbances, case.reference)
-        except ValueError as error:
-            raise ValueError(f"cases[{k}]: {error}") from error
 
     scales, seeds = sample_draws(seed, indices, dispersion)
     n_time = max(int(round(c.duration / output_dt)) + 1 for c in cases)
-    tasks = []
-    for c, case in enumerate(cases):
-        per = chunk or chunk_size(case, dt)
-        for start in range(0, len(indices), per):
-            rows = slice(start, start + per)
-            tasks.append(
-                Task(
-                    index=len(tasks),
-                    case_index=c,
-                    case=case,
-                    samples=tuple(indices[rows]),
-                    scales=scales[rows],
-                    seeds=seeds[rows],
-                    dt=dt,
-                    output_dt=output_dt,
-                    n_time=n_time,
-                    series=series,
-                    compiled=compiled,
-                    threads=threads if scheduler is None else 1,
-                    lost_distance=lost_distance,
-                )
-            )
-    attrs = {
-        "seed": seed,
-        "seed_rule": "sample s draws from numpy SeedSequence(seed, spawn_key=(s,)).spawn(2): "
-        "[0] the dispersion (3 uniforms), [1] the Disturbances seed",
-        "dispersion_mass": dispersion.mass,
-        "dispersion_inertia": dispersion.inertia,
-        "dispersion_k_thrust": dispersion.k_thrust,
-        "dt": dt,
-        "output_dt": output_dt,
-        "lost_distance": lost_distance,
-        "scheduler": describe_scheduler(scheduler),
-        "controllers": [
-            c.controller if isinstance(c.controller, str) else repr(c.controller) for c in cases
-        ],
-    }
+    template = Task(
+        index=0,
+        case_index=0,
+        case=cases[0],
+        samples=(),
+        scales=scales[:0],
+        seeds=seeds[:0],
+        dt=dt,
+        output_dt=output_dt,
+        n_time=n_time,
+        series=series,
+        compiled=compiled,
+        threads=threads if scheduler is None else 1,
+        lost_distance=lost_distance,
+    )
+    tasks = _tasks(template, cases, indices, scales, seeds, chunk)
+    attrs = _attributes(seed, dispersion, dt, output_dt, lost_distance, scheduler, cases)
     collector = Collector(cases, indices, scales, seeds, n_time, output_dt, series, attrs, store)
     compute = []
 
@@ -225,3 +195,65 @@ def sweep(
             wall=time.perf_counter() - began, compute=float(np.sum(compute)), chunks=len(tasks)
         )
     return dataset
+
+
+def _check_cases(cases, dt: float) -> list[SweepCase]:
+    cases = list(cases)
+    if not cases or not all(isinstance(c, SweepCase) for c in cases):
+        raise ValueError("cases must be a non-empty list of SweepCase (see sweep_grid)")
+    for k, case in enumerate(cases):
+        try:
+            check_flight_arguments(case.duration, dt, case.disturbances, case.reference)
+        except ValueError as error:
+            raise ValueError(f"cases[{k}]: {error}") from error
+    return cases
+
+
+def _grid(dt, output_dt) -> tuple[float, float]:
+    """The physics step and the output interval (s), checked: the latter a whole multiple."""
+    dt, output_dt = _positive(dt, "dt"), _positive(output_dt, "output_dt")
+    ratio = output_dt / dt
+    if not np.isclose(ratio, round(ratio), rtol=1e-9, atol=0.0) or round(ratio) < 1:
+        raise ValueError(f"output_dt = {output_dt:g} s is not a whole multiple of dt = {dt:g} s")
+    return dt, output_dt
+
+
+def _tasks(template: Task, cases, indices, scales, seeds, chunk: int | None) -> list[Task]:
+    """The sweep's chunks: each case's samples in runs of ``chunk`` (by default
+    :func:`chunk_size`), numbered in order; ``template`` gives the shared fields."""
+    tasks = []
+    for c, case in enumerate(cases):
+        per = chunk or chunk_size(case, template.dt)
+        for start in range(0, len(indices), per):
+            rows = slice(start, start + per)
+            tasks.append(
+                replace(
+                    template,
+                    index=len(tasks),
+                    case_index=c,
+                    case=case,
+                    samples=tuple(indices[rows]),
+                    scales=scales[rows],
+                    seeds=seeds[rows],
+                )
+            )
+    return tasks
+
+
+def _attributes(seed, dispersion, dt, output_dt, lost_distance, scheduler, cases) -> dict:
+    """The result's attributes: what a reader needs to reproduce any of its samples."""
+    return {
+        "seed": seed,
+        "seed_rule": "sample s draws from numpy SeedSequence(seed, spawn_key=(s,)).spawn(2): "
+        "[0] the dispersion (3 uniforms), [1] the Disturbances seed",
+        "dispersion_mass": dispersion.mass,
+        "dispersion_inertia": dispersion.inertia,
+        "dispersion_k_thrust": dispersion.k_thrust,
+        "dt": dt,
+        "output_dt": output_dt,
+        "lost_distance": lost_distance,
+        "scheduler": describe_scheduler(scheduler),
+        "controllers": [
+            c.controller if isinstance(c.controller, str) else repr(c.controller) for c in cases
+        ],
+    }
