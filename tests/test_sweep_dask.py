@@ -12,7 +12,7 @@ import pytest
 from distributed import Client, LocalCluster
 
 import rotoropt
-from rotoropt.sim import Dispersion, SweepCase, sweep, sweep_grid
+from rotoropt.sim import Dispersion, SweepCase, sweep, sweep_cluster, sweep_grid
 from rotoropt.sim._sweep_run import METRICS
 
 # Worker processes do not import this test module: send its functions by value.
@@ -64,9 +64,20 @@ def _dies_once(marker: str, model):
     return rotoropt.LinearMpc(model)
 
 
+def _worker_settings() -> tuple:
+    import dask
+
+    return (
+        dask.config.get("distributed.worker.profile.enabled"),
+        dask.config.get("distributed.admin.tick.interval"),
+        os.environ.get("MALLOC_TRIM_THRESHOLD_"),
+    )
+
+
 def test_a_dead_worker_loses_only_its_chunk(tmp_path):
-    # Real worker processes: the first one to build the MPC dies (os._exit); the
-    # scheduler gives the chunk to a worker that is alive and the sweep says so.
+    # Real worker processes (sweep_cluster's): the first one to build the MPC dies
+    # (os._exit); the scheduler gives the chunk to a worker that is alive and the sweep
+    # says so.
     dying = functools.partial(_dies_once, str(tmp_path / "died"))
     cases = [
         CASES[0],
@@ -74,12 +85,10 @@ def test_a_dead_worker_loses_only_its_chunk(tmp_path):
                   labels={"controller": "lmpc"}),
     ]  # fmt: skip
     kwargs = {"samples": 2, "dispersion": DISPERSION, "seed": 5}
-    with (
-        LocalCluster(
-            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
-        ) as cluster,
-        Client(cluster) as client,
-    ):
+    with sweep_cluster(2) as cluster, Client(cluster) as client:
+        # The workers run without Dask's profiler, with a slow tick and glibc's own trim
+        # threshold (QUIET_WORKERS, sweep_cluster's docstring).
+        assert set(client.run(_worker_settings).values()) == {(False, "1s", None)}
         remote = sweep(cases, scheduler=client, chunk=2, **kwargs)
     assert (tmp_path / "died").exists()
     assert remote.attrs["retried_cases"] == [1] and list(remote["retried"].values) == [False, True]

@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from rotoropt.model._resolve import as_vehicle
+
 from ._setup import check_flight_arguments
 from ._sweep_exec import describe_scheduler, run_tasks
 from ._sweep_run import Task
@@ -148,7 +150,7 @@ def sweep(
     """
     began = time.perf_counter()
     dt, output_dt = _grid(dt, output_dt)
-    cases = _check_cases(cases, dt)
+    cases, flown = _check_cases(cases, dt)
     indices = _samples(samples)
     dispersion = Dispersion() if dispersion is None else dispersion
     if not isinstance(dispersion, Dispersion):
@@ -165,7 +167,7 @@ def sweep(
     template = Task(
         index=0,
         case_index=0,
-        case=cases[0],
+        case=flown[0],
         samples=(),
         scales=scales[:0],
         seeds=seeds[:0],
@@ -177,7 +179,7 @@ def sweep(
         threads=threads if scheduler is None else 1,
         lost_distance=lost_distance,
     )
-    tasks = _tasks(template, cases, indices, scales, seeds, chunk)
+    tasks = _tasks(template, flown, indices, scales, seeds, chunk)
     attrs = _attributes(seed, dispersion, dt, output_dt, lost_distance, scheduler, cases)
     collector = Collector(cases, indices, scales, seeds, n_time, output_dt, series, attrs, store)
     compute = []
@@ -197,16 +199,21 @@ def sweep(
     return dataset
 
 
-def _check_cases(cases, dt: float) -> list[SweepCase]:
+def _check_cases(cases, dt: float) -> tuple[list[SweepCase], list[SweepCase]]:
+    """The cases as given and as flown: the latter with each vehicle resolved to its
+    :class:`~rotoropt.Vehicle` here, once (a preset name or file would otherwise be read
+    again by every chunk, some milliseconds each)."""
     cases = list(cases)
     if not cases or not all(isinstance(c, SweepCase) for c in cases):
         raise ValueError("cases must be a non-empty list of SweepCase (see sweep_grid)")
+    flown = []
     for k, case in enumerate(cases):
         try:
             check_flight_arguments(case.duration, dt, case.disturbances, case.reference)
         except ValueError as error:
             raise ValueError(f"cases[{k}]: {error}") from error
-    return cases
+        flown.append(replace(case, vehicle=as_vehicle(case.vehicle, name=f"cases[{k}].vehicle")))
+    return cases, flown
 
 
 def _grid(dt, output_dt) -> tuple[float, float]:

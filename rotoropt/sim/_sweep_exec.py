@@ -19,7 +19,7 @@ from collections.abc import Callable, Sequence
 
 from ._sweep_run import ChunkResult, Task, run_chunk
 
-__all__ = ["run_tasks", "describe_scheduler"]
+__all__ = ["QUIET_WORKERS", "run_tasks", "describe_scheduler", "sweep_cluster"]
 
 _EXTRA = "pip install 'rotoropt[sweep]'"
 
@@ -72,7 +72,25 @@ def run_tasks(
             bar.close()
 
 
-def sweep_cluster(workers: int):
+QUIET_WORKERS = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "2s",
+    "distributed.admin.system-monitor.gil.enabled": False,
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+"""Dask settings of :func:`sweep_cluster`: the workers' background threads off or slowed.
+
+A chunk releases the GIL while CasADi flies it, and Dask's defaults use that time: the
+statistical profiler walks every thread's stack each 10 ms, the event loop ticks every
+20 ms, the memory and system monitors poll every 0.1 and 0.5 s. Measured per chunk of
+100 one-second PID flights (0.55-0.7 s of CPU; a 1-worker cluster on the shared 2-core
+machine; CPU time of the worker's other threads): 105-135 ms with the defaults, 40-65 ms
+without the profiler, 7-9 ms with these settings. With one worker per core that CPU is
+taken from the chunks."""
+
+
+def sweep_cluster(workers: int, *, quiet: bool = True):
     """A ``LocalCluster`` of ``workers`` single-threaded worker processes for sweeps.
 
     One thread per worker process: a chunk is single-threaded (CasADi ``map`` without
@@ -80,13 +98,16 @@ def sweep_cluster(workers: int):
     workers start without Dask's ``MALLOC_TRIM_THRESHOLD_=65536``: with it glibc hands
     every large numpy buffer back to the OS at once, and the chunks (which allocate tens
     of MB per call) ran 20-25 % slower than in this process (measured, docs/sweeps.md).
+    Their background threads are slowed (:data:`QUIET_WORKERS`) unless ``quiet`` is
+    False (Dask's defaults, for comparison).
     """
     import dask
     from distributed import LocalCluster
 
     environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
     environ.pop("MALLOC_TRIM_THRESHOLD_", None)
-    with dask.config.set({"distributed.nanny.pre-spawn-environ": environ}):
+    settings = {"distributed.nanny.pre-spawn-environ": environ, **(QUIET_WORKERS if quiet else {})}
+    with dask.config.set(settings):
         return LocalCluster(
             n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
         )

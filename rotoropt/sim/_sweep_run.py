@@ -106,32 +106,21 @@ thread-safe. Parallelism comes from processes (one per core) and CasADi's own th
 
 
 def run_chunk(task: Task) -> ChunkResult:
-    """Fly one chunk (one BLAS thread: results must not depend on the core count)."""
+    """Fly one chunk and score it (one BLAS thread: results must not depend on the core
+    count). ``compute_time`` covers all of it: what a worker spends on a chunk."""
     with _ONE_AT_A_TIME, one_blas_thread():
         start = time.perf_counter()
         model = as_model(task.case.vehicle)
         flights = _pid_flights(task, model) if task.case.batched else _python_flights(task, model)
+        metrics, status = _score(task, *flights)
+        t, state, ref, _, _, failure_time = flights
+        series = None
+        if task.series:
+            series = np.full((len(task.samples), task.n_time, len(SERIES)), np.nan)
+            n = min(len(t), task.n_time)
+            error = np.linalg.norm(state[..., 0:3] - ref, axis=2)
+            series[:, :n] = np.concatenate([state, ref, error[..., None]], axis=2)[:, :n]
         compute_time = time.perf_counter() - start
-    t, state, ref, energy, saturated, failure_time = flights
-    k = len(task.samples)
-    metrics = np.full((k, len(METRICS)), np.nan)
-    status = np.where(np.isnan(failure_time), 0, 1).astype(np.int8)
-    error = np.linalg.norm(state[..., 0:3] - ref, axis=2)
-    tilt = _tilt(state[..., 6], state[..., 7])
-    for b in np.flatnonzero(status == 0):
-        # A Python-controlled flight may end a control period early: score what it flew.
-        rows = np.all(np.isfinite(state[b]), axis=1)
-        metrics[b] = _metrics(task.case, t[rows], state[b, rows], ref[b, rows], error[b, rows],
-                              tilt[b, rows])  # fmt: skip
-        metrics[b, list(METRICS).index("energy")] = energy[b]
-        metrics[b, list(METRICS).index("saturated_fraction")] = saturated[b]
-        if metrics[b, list(METRICS).index("final_error")] > task.lost_distance:
-            status[b] = 2
-    series = None
-    if task.series:
-        series = np.full((k, task.n_time, len(SERIES)), np.nan)
-        n = min(len(t), task.n_time)
-        series[:, :n] = np.concatenate([state, ref, error[..., None]], axis=2)[:, :n]
     return ChunkResult(
         task.index,
         task.case_index,
@@ -142,6 +131,28 @@ def run_chunk(task: Task) -> ChunkResult:
         series,
         compute_time,
     )
+
+
+_COLUMN = {name: k for k, name in enumerate(METRICS)}
+
+
+def _score(task: Task, t, state, ref, energy, saturated, failure_time):
+    """The chunk's (k, len(METRICS)) metrics and (k,) status codes."""
+    k = len(task.samples)
+    metrics = np.full((k, len(METRICS)), np.nan)
+    status = np.where(np.isnan(failure_time), 0, 1).astype(np.int8)
+    error = np.linalg.norm(state[..., 0:3] - ref, axis=2)
+    tilt = _tilt(state[..., 6], state[..., 7])
+    for b in np.flatnonzero(status == 0):
+        # A Python-controlled flight may end a control period early: score what it flew.
+        rows = np.all(np.isfinite(state[b]), axis=1)
+        metrics[b] = _metrics(task.case, t[rows], state[b, rows], ref[b, rows], error[b, rows],
+                              tilt[b, rows])  # fmt: skip
+        metrics[b, _COLUMN["energy"]] = energy[b]
+        metrics[b, _COLUMN["saturated_fraction"]] = saturated[b]
+        if metrics[b, _COLUMN["final_error"]] > task.lost_distance:
+            status[b] = 2
+    return metrics, status
 
 
 def _stride(interval: float, output_dt: float, what: str) -> int:
