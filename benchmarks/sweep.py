@@ -99,7 +99,7 @@ def _on_cluster(workers: int, quiet: bool, case, kwargs) -> dict:
     """The sweep on a warmed-up LocalCluster: timings, overheads, the result."""
     from distributed import Client
 
-    from rotoropt.sim import sweep_cluster
+    from rotoropt.sim import stop_workers, sweep_cluster
 
     _, _, sweep = _api()
     began = time.perf_counter()
@@ -117,6 +117,7 @@ def _on_cluster(workers: int, quiet: bool, case, kwargs) -> dict:
         client.gather(client.map(_noop, range(200), pure=False))
         empty = (time.perf_counter() - began) / 200
         memory = max(client.run(_worker_rss).values())
+        stop_workers(client)
     return {
         "timings": timings,
         "result": result,

@@ -12,7 +12,7 @@ import pytest
 from distributed import Client, LocalCluster
 
 import rotoropt
-from rotoropt.sim import Dispersion, SweepCase, sweep, sweep_cluster, sweep_grid
+from rotoropt.sim import Dispersion, SweepCase, stop_workers, sweep, sweep_cluster, sweep_grid
 from rotoropt.sim._sweep_run import METRICS
 
 # Worker processes do not import this test module: send its functions by value.
@@ -90,6 +90,9 @@ def test_a_dead_worker_loses_only_its_chunk(tmp_path):
         # threshold (QUIET_WORKERS, sweep_cluster's docstring).
         assert set(client.run(_worker_settings).values()) == {(False, "1s", None)}
         remote = sweep(cases, scheduler=client, chunk=2, **kwargs)
+        # The workers leave before the scheduler closes, so none logs a failed heartbeat.
+        stop_workers(client)
+        assert client.scheduler_info()["workers"] == {}
     assert (tmp_path / "died").exists()
     assert remote.attrs["retried_cases"] == [1] and list(remote["retried"].values) == [False, True]
     _same(sweep(CASES, **kwargs), remote)

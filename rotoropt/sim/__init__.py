@@ -24,6 +24,7 @@ from ._setup import CHUNK_SECONDS as CHUNK_SECONDS
 from ._setup import initial_controller_state as initial_controller_state
 from ._setup import initial_state as initial_state
 from ._sweep import sweep as sweep
+from ._sweep_exec import stop_workers as stop_workers
 from ._sweep_exec import sweep_cluster as sweep_cluster
 from ._sweep_spec import Dispersion as Dispersion
 from ._sweep_spec import SweepCase as SweepCase
@@ -47,6 +48,7 @@ __all__ = [
     "initial_controller_state",
     "initial_state",
     "sweep",
+    "stop_workers",
     "sweep_cluster",
     "sweep_grid",
     "sweep_summary",

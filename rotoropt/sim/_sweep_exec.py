@@ -15,11 +15,12 @@ from __future__ import annotations
 
 import os
 import sys
+import time
 from collections.abc import Callable, Sequence
 
 from ._sweep_run import ChunkResult, Task, run_chunk
 
-__all__ = ["QUIET_WORKERS", "run_tasks", "describe_scheduler", "sweep_cluster"]
+__all__ = ["QUIET_WORKERS", "run_tasks", "describe_scheduler", "stop_workers", "sweep_cluster"]
 
 _EXTRA = "pip install 'rotoropt[sweep]'"
 
@@ -113,6 +114,31 @@ def sweep_cluster(workers: int, *, quiet: bool = True):
         )
 
 
+def stop_workers(client, timeout: float = 10.0) -> None:
+    """Retire a LocalCluster's workers before its scheduler closes.
+
+    Closing a cluster stops the scheduler while the worker processes still run, and a
+    worker whose heartbeat finds the scheduler gone logs a traceback on stderr. Scaling to
+    zero first and waiting until the scheduler has no workers left avoids that.
+
+    Parameters
+    ----------
+    client : distributed.Client
+        A client of the cluster (``client.cluster`` must be the cluster object, as for a
+        ``LocalCluster`` started in this process); a client of a remote scheduler is left
+        alone.
+    timeout : float
+        Wait at most this long (s) for the workers to leave.
+    """
+    cluster = client.cluster
+    if cluster is None:
+        return
+    cluster.scale(0)
+    deadline = time.monotonic() + timeout
+    while client.scheduler_info()["workers"] and time.monotonic() < deadline:
+        time.sleep(0.05)
+
+
 def _client(scheduler, workers: int | None):
     """``(client, owned)``: the Client to use and whether this call must close it."""
     try:
@@ -159,6 +185,7 @@ def _run_dask(tasks, on_result, scheduler, workers, retries, bar) -> None:
     finally:
         if owned:
             cluster = client.cluster
+            stop_workers(client)
             client.close()
             if cluster is not None:
                 cluster.close()
