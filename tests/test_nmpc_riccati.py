@@ -29,10 +29,8 @@ def _near_hover():
     return x, rows
 
 
-def test_riccati_step_is_the_qp_solution(crazyflie):
-    """On the circle no row is active: the steps take the Riccati answer, and on the last
-    QP of the flight it equals OSQP's solution of the same QP (solved to 1e-10)."""
-    mpc = NonlinearMpc(crazyflie, config=_EXACT, compiled=False)
+def _recorded_step(mpc):
+    """Wrap the MPC's QP step so that each call's arguments are kept."""
     qp, calls = mpc._qp, []
     real_step = qp.step
 
@@ -41,13 +39,38 @@ def test_riccati_step_is_the_qp_solution(crazyflie):
         return real_step(*args)
 
     qp.step = recorded
+    return calls, real_step
+
+
+@pytest.fixture(scope="module")
+def circle_qp(crazyflie):
+    """The NMPC after 0.3 s of the circle, the arguments of its QP steps and the QP's
+    own step (before recording)."""
+    mpc = NonlinearMpc(crazyflie, config=_EXACT, compiled=False)
+    calls, real_step = _recorded_step(mpc)
     reference = circle(1.0, 5.0, center=(0.0, 0.0, -1.0))
     rotoropt.fly(crazyflie, reference, controller=mpc, duration=0.3, compiled=False)
+    return mpc, calls, real_step
+
+
+def _osqp_answer(qp, real_step, args):
+    """OSQP's answer of the QP of ``args`` (the Riccati route switched off meanwhile)."""
+    fast_route, qp._unconstrained = qp._unconstrained, None
+    try:
+        return real_step(*args)
+    finally:
+        qp._unconstrained = fast_route
+
+
+def test_riccati_step_is_the_qp_solution(circle_qp):
+    """On the circle no row is active: the steps take the Riccati answer, and on the last
+    QP of the flight it equals OSQP's solution of the same QP (solved to 1e-10)."""
+    mpc, calls, real_step = circle_qp
+    qp = mpc._qp
     assert mpc.unconstrained_steps == len(calls) == 15
     w, x0, ref, s_ref, d = calls[-1]
     fast, _ = qp._unconstrained.try_step(w, x0, ref.ravel(), s_ref.ravel(), d)
-    qp._unconstrained = None  # OSQP on the same QP
-    slow = real_step(*calls[-1])
+    slow = _osqp_answer(qp, real_step, calls[-1])
     assert slow.iterations > 0 and not slow.unconstrained
     np.testing.assert_allclose(fast, slow.w, rtol=0, atol=1e-6)
     # Not the same trivially: the step moved the iterate.
@@ -77,12 +100,43 @@ def test_rotor_box_sends_the_step_to_osqp(crazyflie):
     assert np.all(inputs <= mpc.health.high + 1e-6)
 
 
-def test_not_tried_while_a_rotor_is_pinned(models):
-    """A failed rotor's input box is one point, which the Riccati answer never meets: it
-    is not tried while a rotor is pinned, and tried again once all are healthy."""
+def test_pinned_input_riccati_is_the_qp_solution(circle_qp):
+    """A pinned input (box ``low = high``) is eliminated from the sweep: on the circle's
+    last QP, with rotor 1 pinned 1 % of the hover thrust above its hover input (the
+    plan's inputs are off the pin: the known-offset path), the Riccati answer equals OSQP's solution of the same QP with the
+    pinned box (solved to 1e-10, as above), puts the pinned input on its pin and differs
+    from the unpinned answer."""
+    mpc, calls, real_step = circle_qp
+    qp = mpc._qp
+    w, x0, ref, s_ref, d = calls[-1]
+    n_xs, n_s = qp.sizes[:2]
+    pin = 0.01
+    assert np.min(np.abs(w[n_xs : n_xs + n_s : 4] - pin)) > 1e-3  # rotor 1 is off the pin
+    unpinned, _ = qp._unconstrained.try_step(w, x0, ref.ravel(), s_ref.ravel(), d)
+    low, high = mpc.health.low.copy(), mpc.health.high.copy()
+    low[0] = high[0] = pin
+    qp.set_box(low, high, np.zeros(4, dtype=bool))
+    try:
+        found = qp._unconstrained.try_step(w, x0, ref.ravel(), s_ref.ravel(), d)
+        assert found is not None
+        fast = found[0]
+        slow = _osqp_answer(qp, real_step, calls[-1])
+    finally:
+        qp.set_box(mpc.health.low, mpc.health.high, np.zeros(4, dtype=bool))
+    assert slow.iterations > 0 and not slow.unconstrained
+    # s + (pin - s): the pin to one rounding (1e-15 >> ulp(0.01)).
+    np.testing.assert_allclose(fast[n_xs : n_xs + n_s : 4], pin, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(fast, slow.w, rtol=0, atol=1e-6)
+    assert np.max(np.abs(fast - unpinned)) > 1e-4
+
+
+def test_pinned_inputs_set_the_free_mask(models):
+    """A failed rotor's input is pinned in every stage of the Riccati Function's mask; a
+    healthy vehicle has every input free again."""
     mpc = NonlinearMpc(models("hexacopter"), compiled=False)
-    assert mpc._qp._unconstrained.enabled
+    free = mpc._qp._unconstrained._function.args[10]
+    assert np.all(free == 1.0)
     mpc.set_rotor_health(np.array([0.0, 1, 1, 1, 1, 1]))
-    assert not mpc._qp._unconstrained.enabled
+    np.testing.assert_array_equal(free.reshape(-1, 6), np.tile([0.0, 1, 1, 1, 1, 1], (20, 1)))
     mpc.set_rotor_health(np.ones(6))
-    assert mpc._qp._unconstrained.enabled
+    assert np.all(free == 1.0)

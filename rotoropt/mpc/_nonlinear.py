@@ -31,6 +31,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from rotoropt._util.codegen import compiled_or_vm
 from rotoropt._util.fast_call import BufferedFunction
 from rotoropt._util.threads import one_blas_thread
 from rotoropt.model._integrators import RK4, explicit_rk_step
@@ -160,7 +161,8 @@ class NonlinearMpc:
             self.step = explicit_rk_step(f, cfg.dt, RK4)
         else:
             self.step = lag_step(predictor, hover, cfg.dt, sym)
-        self._predict = BufferedFunction(self.step)
+        # The one-step prediction and the references run every control step: compiled too.
+        self._predict = BufferedFunction(compiled_or_vm(self.step, self._compiled)[0])
         e_rows = list(DISTURBANCE_ROWS)
         self._observer = np.linalg.pinv(hover.e[e_rows])
 
@@ -202,9 +204,8 @@ class NonlinearMpc:
             self._ipopt = IpoptReference(w, params, objective, equality, soft_rows, self._sizes)
         else:
             self._build_rti()
-        self._references = BufferedFunction(
-            reference_function(self.hover, self.config.horizon, self.n_rotors)
-        )
+        references = reference_function(self.hover, self.config.horizon, self.n_rotors)
+        self._references = BufferedFunction(compiled_or_vm(references, self._compiled)[0])
 
     def set_rotor_health(self, health: np.ndarray) -> None:
         """Rotor health (n,), 1 healthy, 0 failed (``fly`` calls this when it changes);

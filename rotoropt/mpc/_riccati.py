@@ -17,6 +17,11 @@ can check them: when every row holds, the answer satisfies the QP's KKT conditio
 zero multipliers on all rows but ``sigma >= 0``, whose multiplier is the L1 weight
 ``rho_1 >= 0`` (the slacks' gradient at zero), so it *is* the QP's exact solution. When a
 row does not hold, the caller solves the full QP.
+
+A pinned input (a failed rotor's box ``low = high``, :mod:`rotoropt.mpc._health`) is
+eliminated from the sweep: its step is the known ``low - s_k``, and its box row, an
+equality, takes whatever multiplier its gradient asks for, so the answer is still the QP's
+exact solution whenever the other rows hold.
 """
 
 from __future__ import annotations
@@ -31,45 +36,119 @@ from rotoropt._util.fast_call import BufferedFunction
 __all__ = ["UnconstrainedStep", "riccati_function"]
 
 
-def _backward_step(n_x: int, n: int, input_weight: float) -> ca.Function:
+def _backward_step(n_x: int, n: int, input_weight: float, a_pattern, b_pattern) -> ca.Function:
     """One backward Riccati step from ``(P, p)`` of ``x_{k+1}`` to those of ``x_k``.
 
-    Inputs: ``P_{k+1}`` (n_x, n_x), ``p_{k+1}`` (n_x,), then the stage data ``A``, ``B``,
-    ``c`` (``x_{k+1} = A x_k + B s_k + c``), the input gradient ``q`` and the cost on
-    ``x_k`` itself (``H``, ``g``; zero for ``x_0``). Outputs ``P_k``, ``p_k``, the feedback
-    ``K`` (n, n_x) and feed-forward ``kff`` (n,): ``ds_k = K dx_k + kff``.
+    Inputs: ``P_{k+1}`` (its upper triangle), ``p_{k+1}`` (n_x,), then the stage data
+    ``A``, ``B`` (with the sparsity patterns ``a_pattern``, ``b_pattern`` of the stage
+    Jacobians), ``c`` (``x_{k+1} = A x_k + B s_k + c``), the input gradient ``q``, the cost
+    on ``x_k`` itself (``H`` upper triangle, ``g``; zero for ``x_0``), the mask ``free``
+    (n,) of the inputs that are not pinned and the pinned inputs' known steps ``delta``
+    (n,). Outputs ``P_k`` (upper triangle), ``p_k``, the feedback ``K`` (n, n_x) and
+    feed-forward ``kff`` (n,): ``ds_k = K dx_k + kff``.
+
+    A pinned input is eliminated: its step is the known offset ``delta`` and the free
+    inputs minimise the cost with it, so ``Q_uu`` is replaced by ``F Q_uu F + (I - F)``
+    and the right-hand side by ``F (Q_ux, q_u + Q_uu delta_p)`` (``F = diag(free)``,
+    ``delta_p = (I - F) delta``). With ``F (Q_uu K + Q_ux) = 0`` and ``F (Q_uu k + q_u)
+    = 0`` the value update keeps its unconstrained form ``P = Q_xx + Q_ux' K``,
+    ``p = q_x + Q_ux' k``. With every input free this is the plain recursion.
     """
     sym = ca.SX.sym
-    p_mat, p_vec = sym("P", n_x, n_x), sym("p", n_x)
-    a, b, c = sym("A", n_x, n_x), sym("B", n_x, n), sym("c", n_x)
-    q, h, g = sym("q", n), sym("H", n_x, n_x), sym("g", n_x)
+    p_upper = sym("P", ca.Sparsity.upper(n_x))
+    p_mat, p_vec = ca.triu2symm(p_upper), sym("p", n_x)
+    a, b, c = sym("A", a_pattern), sym("B", b_pattern), sym("c", n_x)
+    q, h, g = sym("q", n), sym("H", ca.Sparsity.upper(n_x)), sym("g", n_x)
+    free, delta = sym("free", n), sym("delta", n)
     pb = p_mat @ b
     q_uu = input_weight * ca.DM.eye(n) + b.T @ pb
     q_ux = pb.T @ a
     next_gradient = p_mat @ c + p_vec
-    q_u = q + b.T @ next_gradient
-    # Q_uu = r I + B' P B is positive definite (r > 0, P >= 0).
-    gain = -ca.solve(q_uu, ca.horzcat(q_ux, q_u))
-    k_mat, k_vec = gain[:, :n_x], gain[:, n_x]
-    new_p = a.T @ p_mat @ a + q_ux.T @ k_mat + h
-    new_p = (new_p + new_p.T) / 2  # keep P symmetric against rounding
+    offset = (1 - free) * delta
+    q_u = q + b.T @ next_gradient + q_uu @ offset
+    reduced = q_uu * (free @ free.T) + ca.diag(1 - free)
+    # F Q_uu F + (I - F) is positive definite (r > 0, P >= 0).
+    gain = -ca.solve(reduced, ca.repmat(free, 1, n_x + 1) * ca.horzcat(q_ux, q_u))
+    k_mat, k_vec = free * gain[:, :n_x], free * gain[:, n_x] + offset
+    # The upper triangle only: P stays symmetric by construction.
+    new_p = ca.triu(a.T @ p_mat @ a + q_ux.T @ k_mat) + h
     new_vec = a.T @ next_gradient + q_ux.T @ k_vec + g
     return ca.Function(
         "riccati_back",
-        [p_mat, p_vec, a, b, c, q, h, g],
+        [p_upper, p_vec, a, b, c, q, h, g, free, delta],
         [new_p, new_vec, k_mat, k_vec],
-        ["P", "p", "A", "B", "c", "q", "H", "g"],
+        ["P", "p", "A", "B", "c", "q", "H", "g", "free", "delta"],
         ["P_k", "p_k", "K", "kff"],
     )
 
 
-def _forward_step(n_x: int, n: int) -> ca.Function:
+def _forward_step(n_x: int, n: int, a_pattern, b_pattern) -> ca.Function:
     """``(dx_k, A, B, c, K, kff) -> (dx_{k+1}, ds_k)``."""
     sym = ca.SX.sym
-    x, a, b, c = sym("dx", n_x), sym("A", n_x, n_x), sym("B", n_x, n), sym("c", n_x)
+    x, a, b, c = sym("dx", n_x), sym("A", a_pattern), sym("B", b_pattern), sym("c", n_x)
     k_mat, k_vec = sym("K", n, n_x), sym("kff", n)
     u = k_mat @ x + k_vec
     return ca.Function("riccati_forward", [x, a, b, c, k_mat, k_vec], [a @ x + b @ u + c, u])
+
+
+def _reverse(matrix, width: int, horizon: int):
+    """The stage blocks of ``width`` columns of ``matrix`` in reverse order."""
+    blocks = [matrix[:, k * width : (k + 1) * width] for k in range(horizon)]
+    return ca.horzcat(*reversed(blocks))
+
+
+def _sweeps(data: dict, horizon: int, n_x: int, n: int, input_weight: float):
+    """Backward and forward Riccati sweeps: ``(dx (n_x, N + 1), ds (n, N))``.
+
+    ``data``: the stage Function's outputs as MX (``jx, js, defect, hx, gx``), the input
+    gradients ``q`` (n, N), the masks ``free`` and known steps ``delta`` (n, N), and
+    ``dx0`` the measured state's step."""
+    a_all, b_all = -data["jx"], -data["js"]
+    c_all = -ca.reshape(data["defect"], n_x, horizon)
+    hx, gx = data["hx"], ca.reshape(data["gx"], n_x, horizon)
+    # The cost on x_k for k = 0..N-1 (none on x_0) and the terminal (P, p) = cost on x_N.
+    zero = ca.MX(ca.Sparsity.upper(n_x), 0)
+    h_cost = ca.horzcat(zero, hx[:, : n_x * (horizon - 1)])
+    g_cost = ca.horzcat(ca.MX.zeros(n_x, 1), gx[:, : horizon - 1])
+    patterns = (a_all[:, :n_x].sparsity(), b_all[:, :n].sparsity())
+    back = _backward_step(n_x, n, input_weight, *patterns).mapaccum("riccati_sweep", horizon, 2)
+    rev = lambda m, width: _reverse(m, width, horizon)  # noqa: E731
+    _, _, gains, feedforward = back(
+        hx[:, n_x * (horizon - 1) :],
+        gx[:, horizon - 1],
+        rev(a_all, n_x),
+        rev(b_all, n),
+        rev(c_all, 1),
+        rev(data["q"], 1),
+        rev(h_cost, n_x),
+        rev(g_cost, 1),
+        rev(data["free"], 1),
+        rev(data["delta"], 1),
+    )
+    forward = _forward_step(n_x, n, *patterns).mapaccum("riccati_rollout", horizon, 1)
+    dx0 = data["dx0"]
+    dx_next, ds = forward(dx0, a_all, b_all, c_all, rev(gains, n_x), rev(feedforward, 1))
+    return ca.horzcat(dx0, dx_next), ds
+
+
+def _margins(data: dict, dx, ds, horizon: int, n_x: int, voltage):
+    """The QP's inequality rows at the step, relative to their limits: the soft rows with
+    zero slack (``1 - |c_k + C_k dx_{k+1}|``), the input box of the free inputs (a pinned
+    input's step is its known offset, so its rows hold) and the voltage range."""
+    c, cx, inputs, free = data["c"], data["cx"], data["inputs"], data["free"]
+    n_c = c.numel() // horizon
+    c = ca.reshape(c, n_c, horizon)
+    soft = [c[:, k] + cx[:, k * n_x : (k + 1) * n_x] @ dx[:, k + 1] for k in range(horizon)]
+    s_new = inputs + ds
+    low, high = (ca.reshape(data[key], s_new.shape) for key in ("low", "high"))
+    margins = [1 - ca.fabs(ca.vertcat(*soft)), ca.vec(free * (s_new - low)),
+               ca.vec(free * (high - s_new))]  # fmt: skip
+    if voltage is not None:
+        a_c, a_s = (ca.repmat(ca.DM(v), 1, horizon) for v in voltage)
+        rotors = data["states"][12:, :horizon] + dx[12:, :horizon]
+        volts = ca.vec(a_c * s_new + a_s * rotors)
+        margins += [volts - data["v_low"], data["v_high"] - volts]
+    return ca.mmin(ca.vertcat(*margins))
 
 
 def riccati_function(stages: ca.Function, horizon: int, n_x: int, n: int, n_e: int,
@@ -79,8 +158,9 @@ def riccati_function(stages: ca.Function, horizon: int, n_x: int, n: int, n_e: i
     Parameters
     ----------
     stages : casadi.Function
-        The QP's mapped stage Function ``(x_k, s_k, x_{k+1}, ref, d, W) -> (jx, js,
-        defect, hx, gx, c, cx)`` over ``horizon`` stages (``jx = -A_k``, ``js = -B_k``).
+        The QP's mapped stage Function ``(x_k, s_k, x_{k+1}, ref, d, M) -> (jx, js,
+        defect, hx, gx, c, cx)`` over ``horizon`` stages
+        (:func:`~rotoropt.mpc._shooting_stage.stage_function`; ``jx = -A_k``, ``js = -B_k``).
     horizon, n_x, n, n_e : int
         Steps, states, inputs and state errors.
     input_weight : float
@@ -91,22 +171,28 @@ def riccati_function(stages: ca.Function, horizon: int, n_x: int, n: int, n_e: i
     Returns
     -------
     casadi.Function
-        ``(w, x0, ref, s_ref, d, W, low, high, v_low, v_high) -> (dw, margin, total)``: the step
-        ``dw`` of the iterate (states, inputs, and the slacks to zero) and the smallest
-        margin of the QP's inequality rows at ``w + dw``: the soft rows with zero slack
-        (``1 - |c_k + C_k dx_{k+1}|``, the quantities relative to their limits), the
-        input box ``[low, high]`` and the voltage range ``[v_low, v_high]`` (each (N n,);
-        empty without ``voltage``). ``margin >= 0``: every row holds. ``total``, the sum
-        of ``dw``, is finite only when every entry is.
+        ``(w, x0, ref, s_ref, d, M, low, high, v_low, v_high, free) -> (dw, margin,
+        total)``: the step ``dw`` of the iterate (states, inputs, and the slacks to zero)
+        and the smallest margin of the QP's inequality rows at ``w + dw``: the soft rows
+        with zero slack (``1 - |c_k + C_k dx_{k+1}|``, the quantities relative to their
+        limits), the input box ``[low, high]`` and the voltage range ``[v_low, v_high]``
+        (each (N n,); empty without ``voltage``). ``free`` (N n,) is 1 for an input in
+        its box and 0 for a pinned one (``low = high``: a failed rotor's), whose step is
+        ``low - s``. ``margin >= 0``: every row holds. ``total``, the sum of ``dw``, is
+        finite only when every entry is.
     """
     n_xs, n_s = n_x * (horizon + 1), n * horizon
     sym = ca.MX.sym
     w = sym("w", n_xs + n_s + horizon)
     x0, ref, s_ref = sym("x0", n_x), sym("ref", n_e * horizon), sym("s_ref", n_s)
-    d, weights = sym("d", stages.size1_in(4)), sym("W", stages.nnz_in(5))
+    d, weights = sym("d", stages.size1_in(4)), sym("M", stages.nnz_in(5))
+    n_v = 0 if voltage is None else n_s
+    limits = {key: sym(key, size) for key, size in
+              (("low", n_s), ("high", n_s), ("v_low", n_v), ("v_high", n_v))}  # fmt: skip
+    free = sym("free", n_s)
     states = ca.reshape(w[:n_xs], n_x, horizon + 1)
     inputs = ca.reshape(w[n_xs : n_xs + n_s], n, horizon)
-    jx, js, defect, hx, gx, c, cx = stages(
+    outputs = stages(
         states[:, :horizon],
         inputs,
         states[:, 1:],
@@ -114,54 +200,22 @@ def riccati_function(stages: ca.Function, horizon: int, n_x: int, n: int, n_e: i
         d,
         ca.reshape(weights, stages.size_in(5)),
     )
-    a_all, b_all, c_all = -jx, -js, -ca.reshape(defect, n_x, horizon)
-    gx = ca.reshape(gx, n_x, horizon)
-    q_all = input_weight * (inputs - ca.reshape(s_ref, n, horizon))
-    # The cost on x_k for k = 0..N-1 (none on x_0) and the terminal (P, p) = cost on x_N.
-    h_cost = ca.horzcat(ca.MX.zeros(n_x, n_x), hx[:, : n_x * (horizon - 1)])
-    g_cost = ca.horzcat(ca.MX.zeros(n_x, 1), gx[:, : horizon - 1])
-    back = _backward_step(n_x, n, input_weight).mapaccum("riccati_sweep", horizon, 2)
-    order = list(range(horizon - 1, -1, -1))
-
-    def reverse(matrix, width):  # stage blocks of ``width`` columns in reverse order
-        return ca.horzcat(*[matrix[:, k * width : (k + 1) * width] for k in order])
-
-    _, _, gains, feedforward = back(
-        ca.densify(hx[:, n_x * (horizon - 1) :]),
-        gx[:, horizon - 1],
-        reverse(a_all, n_x),
-        reverse(b_all, n),
-        reverse(c_all, 1),
-        reverse(q_all, 1),
-        reverse(h_cost, n_x),
-        reverse(g_cost, 1),
-    )
-    forward = _forward_step(n_x, n).mapaccum("riccati_rollout", horizon, 1)
-    dx0 = x0 - states[:, 0]
-    dx_next, ds = forward(dx0, a_all, b_all, c_all, reverse(gains, n_x), reverse(feedforward, 1))
-    dx = ca.horzcat(dx0, dx_next)
-    # Linearised soft rows at x_1..x_N: c_k + C_k dx_{k+1}, C_k the (n_c, n_x) blocks.
-    n_c = c.numel() // horizon
-    c = ca.reshape(c, n_c, horizon)
-    soft = [c[:, k] + cx[:, k * n_x : (k + 1) * n_x] @ dx[:, k + 1] for k in range(horizon)]
-    low, high = sym("low", n_s), sym("high", n_s)
-    s_new = ca.vec(inputs + ds)
-    margins = [1 - ca.fabs(ca.vertcat(*soft)), s_new - low, high - s_new]
-    n_v = 0 if voltage is None else n_s
-    v_low, v_high = sym("v_low", n_v), sym("v_high", n_v)
-    if voltage is not None:
-        a_c, a_s = (ca.repmat(ca.DM(v), 1, horizon) for v in voltage)
-        rotors = states[12:, :horizon] + dx[12:, :horizon]
-        volts = ca.vec(a_c * (inputs + ds) + a_s * rotors)
-        margins += [volts - v_low, v_high - volts]
+    data = dict(zip(("jx", "js", "defect", "hx", "gx", "c", "cx"), outputs, strict=True))
+    data.update(limits, states=states, inputs=inputs, free=ca.reshape(free, n, horizon))
+    data["q"] = input_weight * (inputs - ca.reshape(s_ref, n, horizon))
+    data["delta"] = ca.reshape(limits["low"], n, horizon) - inputs
+    data["dx0"] = x0 - states[:, 0]
+    dx, ds = _sweeps(data, horizon, n_x, n, input_weight)
+    margin = _margins(data, dx, ds, horizon, n_x, voltage)
     dw = ca.vertcat(ca.vec(dx), ca.vec(ds), -w[n_xs + n_s :])
     # fmin drops NaN operands (C's fmin), so the margin cannot flag a non-finite step: the
     # sum of the step does (NaN or infinite as soon as one entry is).
+    names = ["w", "x0", "ref", "s_ref", "d", "M", "low", "high", "v_low", "v_high", "free"]
     return ca.Function(
         "shooting_riccati",
-        [w, x0, ref, s_ref, d, weights, low, high, v_low, v_high],
-        [dw, ca.mmin(ca.vertcat(*margins)), ca.sum1(dw)],
-        ["w", "x0", "ref", "s_ref", "d", "W", "low", "high", "v_low", "v_high"],
+        [w, x0, ref, s_ref, d, weights, *limits.values(), free],
+        [dw, margin, ca.sum1(dw)],
+        names,
         ["dw", "margin", "total"],
     )
 
@@ -176,10 +230,9 @@ class UnconstrainedStep:
 
     def __init__(self, function: ca.Function) -> None:
         self._function = BufferedFunction(function)
-        self.enabled = True
 
     def set_weights(self, flat: np.ndarray) -> None:
-        """The square roots of the state weights, flat as the stage Function takes them."""
+        """The state weights ``M_k``, flat as the stage Function takes them."""
         self._function.args[5][:] = flat
 
     def set_limits(self, box, voltage) -> None:
@@ -188,9 +241,8 @@ class UnconstrainedStep:
         args[6][:], args[7][:] = box
         if voltage is not None:
             args[8][:], args[9][:] = voltage
-        # A pinned input (a failed rotor's box is one point) is never met by the Riccati
-        # answer: do not try while one is.
-        self.enabled = bool(np.all(box[0] < box[1]))
+        # A pinned input (a failed rotor's box is one point) is eliminated by the sweep.
+        args[10][:] = box[0] < box[1]
 
     def try_step(self, w, x0, ref, s_ref, d) -> tuple[np.ndarray, np.ndarray] | None:
         """``(w_new, dw)`` if the unconstrained answer satisfies every row, else ``None``."""

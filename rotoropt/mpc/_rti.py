@@ -36,6 +36,7 @@ from rotoropt._util.codegen import compiled_or_vm
 from rotoropt._util.fast_call import BufferedFunction
 from rotoropt.mpc._osqp_call import report, solver_output_to_log, update_failed
 from rotoropt.mpc._riccati import UnconstrainedStep, riccati_function
+from rotoropt.mpc._shooting_stage import stage_function
 from rotoropt.physics._rigid_body import ROTOR_SPEEDS
 
 __all__ = ["ShootingQp", "SqpStep"]
@@ -109,34 +110,13 @@ class ShootingQp:
                  compiled: bool | None = None, riccati: bool = True) -> None:  # fmt: skip
         horizon, n_e, _ = weights.shape
         n_x, n = step.size1_in(0), step.size1_in(1)
-        n_d = step.size1_in(2)
-        sym = ca.SX
-        xk, sk, xn = sym.sym("xk", n_x), sym.sym("sk", n), sym.sym("xn", n_x)
-        ref, d, w_sqrt = sym.sym("ref", n_e), sym.sym("d", n_d), sym.sym("w", n_e, n_e)
-        defect = xn - step(xk, sk, d)
-        residual = w_sqrt @ error(xn, ref)
-        j_e = ca.jacobian(residual, xn)
-        # Soft quantities relative to their limits.
-        c = soft(xn) / ca.DM(np.asarray(limits, dtype=float))
-        n_c = c.numel()
-        # Matrix blocks keep their structural sparsity (the soft rows see 5 of the
-        # states, the Hessian blocks only the weighted ones); vectors are dense.
-        blocks = [
-            ca.jacobian(defect, xk),
-            ca.jacobian(defect, sk),
-            j_e.T @ j_e,
-            ca.jacobian(c, xn),
-        ]
+        stage = stage_function(step, error, soft, limits, n_e)
         self._block_patterns = [
-            (np.array(b.sparsity().get_triplet()[0]), np.array(b.sparsity().get_triplet()[1]))
-            for b in blocks
-        ]
-        jx_, js_, hx_, cx_ = blocks
-        stage = ca.Function(
-            "shooting_stage",
-            [xk, sk, xn, ref, d, w_sqrt],
-            [jx_, js_, ca.densify(defect), hx_, ca.densify(j_e.T @ residual), ca.densify(c), cx_],
-        )
+            (np.array(stage.sparsity_out(i).get_triplet()[0]),
+             np.array(stage.sparsity_out(i).get_triplet()[1]))
+            for i in (0, 1, 3, 6)
+        ]  # fmt: skip
+        n_c = stage.size1_out(5)
         mapped = stage.map("shooting_stages", "serial", horizon, [4], [])
         self._unconstrained = None
         if riccati:
@@ -242,7 +222,9 @@ class ShootingQp:
 
     def set_weights(self, weights: np.ndarray) -> None:
         """The square roots ``W_k`` (N, n_e, n_e) of the state weights, from now on."""
-        self._stages.args[5][:] = np.concatenate([wk.ravel(order="F") for wk in weights])
+        # The stages take the weights M_k = W_k' W_k (see rotoropt.mpc._shooting_stage).
+        squares = [wk.T @ wk for wk in weights]
+        self._stages.args[5][:] = np.concatenate([m.ravel(order="F") for m in squares])
         if self._unconstrained is not None:
             self._unconstrained.set_weights(self._stages.args[5])
 
@@ -304,7 +286,7 @@ class ShootingQp:
         """
         n_xs, n_s, n_sig = self.sizes
         n_x, n_eq, n, horizon = self.n_x, self.n_eq, self.n, self.horizon
-        if self._unconstrained is not None and self._unconstrained.enabled:
+        if self._unconstrained is not None:
             found = self._unconstrained.try_step(w, x0, ref.ravel(), s_ref.ravel(), d)
             if found is not None:
                 # The next OSQP solve starts from this step (its duals from scratch).
