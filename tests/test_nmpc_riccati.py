@@ -103,9 +103,9 @@ def test_rotor_box_sends_the_step_to_osqp(crazyflie):
 def test_pinned_input_riccati_is_the_qp_solution(circle_qp):
     """A pinned input (box ``low = high``) is eliminated from the sweep: on the circle's
     last QP, with rotor 1 pinned 1 % of the hover thrust above its hover input (the
-    plan's inputs are off the pin: the known-offset path), the Riccati answer equals OSQP's solution of the same QP with the
-    pinned box (solved to 1e-10, as above), puts the pinned input on its pin and differs
-    from the unpinned answer."""
+    plan's inputs are off the pin: the known-offset path), the Riccati answer equals
+    OSQP's solution of the same QP with the pinned box (solved to 1e-10, as above), puts
+    the pinned input on its pin and differs from the unpinned answer."""
     mpc, calls, real_step = circle_qp
     qp = mpc._qp
     w, x0, ref, s_ref, d = calls[-1]
