@@ -151,6 +151,30 @@ def _margins(data: dict, dx, ds, horizon: int, n_x: int, voltage):
     return ca.mmin(ca.vertcat(*margins))
 
 
+_NAMES = ("w", "x0", "ref", "s_ref", "d", "M", "low", "high", "v_low", "v_high", "free")
+"""The inputs of :func:`riccati_function`, in order."""
+
+
+def _arguments(stages, horizon: int, n_x: int, n: int, n_e: int, voltage: bool) -> dict:
+    """The MX inputs of :func:`riccati_function` by name (the voltage range empty without
+    voltage rows)."""
+    n_s, n_v = n * horizon, n * horizon if voltage else 0
+    sizes = {
+        "w": n_x * (horizon + 1) + n_s + horizon,
+        "x0": n_x,
+        "ref": n_e * horizon,
+        "s_ref": n_s,
+        "d": stages.size1_in(4),
+        "M": stages.nnz_in(5),
+        "low": n_s,
+        "high": n_s,
+        "v_low": n_v,
+        "v_high": n_v,
+        "free": n_s,
+    }
+    return {name: ca.MX.sym(name, sizes[name]) for name in _NAMES}
+
+
 def riccati_function(stages: ca.Function, horizon: int, n_x: int, n: int, n_e: int,
                      input_weight: float, voltage=None) -> ca.Function:  # fmt: skip
     """The unconstrained RTI step of :class:`~rotoropt.mpc._rti.ShootingQp` as one Function.
@@ -182,14 +206,9 @@ def riccati_function(stages: ca.Function, horizon: int, n_x: int, n: int, n_e: i
         finite only when every entry is.
     """
     n_xs, n_s = n_x * (horizon + 1), n * horizon
-    sym = ca.MX.sym
-    w = sym("w", n_xs + n_s + horizon)
-    x0, ref, s_ref = sym("x0", n_x), sym("ref", n_e * horizon), sym("s_ref", n_s)
-    d, weights = sym("d", stages.size1_in(4)), sym("M", stages.nnz_in(5))
-    n_v = 0 if voltage is None else n_s
-    limits = {key: sym(key, size) for key, size in
-              (("low", n_s), ("high", n_s), ("v_low", n_v), ("v_high", n_v))}  # fmt: skip
-    free = sym("free", n_s)
+    args = _arguments(stages, horizon, n_x, n, n_e, voltage is not None)
+    w, x0, ref, s_ref, d, weights, free = (args[k] for k in _NAMES[:6] + ("free",))
+    limits = {key: args[key] for key in _NAMES[6:10]}
     states = ca.reshape(w[:n_xs], n_x, horizon + 1)
     inputs = ca.reshape(w[n_xs : n_xs + n_s], n, horizon)
     outputs = stages(
@@ -210,12 +229,11 @@ def riccati_function(stages: ca.Function, horizon: int, n_x: int, n: int, n_e: i
     dw = ca.vertcat(ca.vec(dx), ca.vec(ds), -w[n_xs + n_s :])
     # fmin drops NaN operands (C's fmin), so the margin cannot flag a non-finite step: the
     # sum of the step does (NaN or infinite as soon as one entry is).
-    names = ["w", "x0", "ref", "s_ref", "d", "M", "low", "high", "v_low", "v_high", "free"]
     return ca.Function(
         "shooting_riccati",
-        [w, x0, ref, s_ref, d, weights, *limits.values(), free],
+        [args[k] for k in _NAMES],
         [dw, margin, ca.sum1(dw)],
-        names,
+        list(_NAMES),
         ["dw", "margin", "total"],
     )
 

@@ -57,6 +57,22 @@ def _pattern(rows, cols, sources, shape, *, upper=False):
     return tags, sources[order]
 
 
+class _Triplets:
+    """COO entries of a QP matrix and the value-vector index of each, gathered block by block."""
+
+    def __init__(self) -> None:
+        self.rows, self.cols, self.sources = [], [], []
+
+    def add(self, rows, cols, sources) -> None:
+        shape = np.asarray(rows).shape
+        self.rows.append(np.asarray(rows).ravel())
+        self.cols.append(np.asarray(cols).ravel())
+        self.sources.append(np.broadcast_to(np.asarray(sources), shape).ravel())
+
+    def pattern(self, shape, *, upper=False):
+        return _pattern(self.rows, self.cols, self.sources, shape, upper=upper)
+
+
 @dataclass(frozen=True, eq=False)
 class SqpStep:
     """One guarded SQP step (see the module notes)."""
@@ -144,17 +160,15 @@ class ShootingQp:
 
     # --------------------------------------------------------------- layout
     def _build_patterns(self) -> None:
-        horizon, n_x, n, n_c = self.horizon, self.n_x, self.n, self.n_c
-        o_s, o_c = self.sizes[0], self.sizes[0] + self.sizes[1]
-        n_w = sum(self.sizes)
-        # Value vector per step: [1, -1, jac_x, jac_s, hess, soft_jac, r, rho, a_c, a_s].
+        """The fixed sparsity of OSQP's ``P`` and ``A``, and where each entry's value comes
+        from in the value vector ``[1, -1, jac_x, jac_s, hess, soft_jac, r, rho, a_c, a_s]``."""
+        horizon, n = self.horizon, self.n
         patterns = dict(zip(("jx", "js", "hx", "cx"), self._block_patterns, strict=True))
         nnz = {key: len(r) for key, (r, _) in patterns.items()}
         sizes = [1, 1, nnz["jx"] * horizon, nnz["js"] * horizon, nnz["hx"] * horizon]
         sizes += [nnz["cx"] * horizon, 1, 1, n, n]
         start = np.cumsum([0, *sizes])
-        one, minus, jx, js, hx, cx, rw, sw, ac, as_ = start[:10]
-        bases = {"jx": jx, "js": js, "hx": hx, "cx": cx}
+        bases = dict(zip(("jx", "js", "hx", "cx"), start[2:6], strict=True))
 
         def block(key, k, rows0, cols0):
             # A mapped output is the stages' blocks side by side: stage k's nonzeros are
@@ -162,52 +176,62 @@ class ShootingQp:
             r, c = patterns[key]
             return rows0 + r, cols0 + c, bases[key] + k * nnz[key] + np.arange(nnz[key])
 
-        rows, cols, srcs = [], [], []
+        self._constraint_pattern(block, start)
+        self._hessian_pattern(block, start)
+        self._values = np.zeros(start[-1])
+        one, minus, rw, sw, ac, as_ = (start[i] for i in (0, 1, 6, 7, 8, 9))
+        self._values[[one, minus, rw, sw]] = (1.0, -1.0, self._input_weight, self._slack_weight)
+        if self._voltage is not None:
+            self._values[ac : ac + n], self._values[as_ : as_ + n] = self._voltage[:2]
+        self._slices = [slice(start[i], start[i + 1]) for i in (2, 3, 4, 5)]
+        self._q = np.zeros(sum(self.sizes))
+        self._lower, self._upper = np.zeros(self.n_rows), np.zeros(self.n_rows)
 
-        def add(r, c, s):
-            rows.append(np.asarray(r).ravel())
-            cols.append(np.asarray(c).ravel())
-            srcs.append(np.broadcast_to(np.asarray(s), np.asarray(r).shape).ravel())
-
-        add(np.arange(n_x), np.arange(n_x), one)  # x_0 = x0
+    def _constraint_pattern(self, block, start) -> None:
+        """``A``: ``x_0 = x0``, the defects, the soft rows, ``sigma >= 0``, the voltage rows
+        and the input box, in that order."""
+        horizon, n_x, n, n_c = self.horizon, self.n_x, self.n, self.n_c
+        o_s, o_c = self.sizes[0], self.sizes[0] + self.sizes[1]
+        one, minus, ac, as_ = (start[i] for i in (0, 1, 8, 9))
+        out = _Triplets()
+        out.add(np.arange(n_x), np.arange(n_x), one)  # x_0 = x0
         for k in range(horizon):
             r0 = n_x * (k + 1)
-            add(*block("jx", k, r0, n_x * k))
-            add(*block("js", k, r0, o_s + n * k))
-            add(r0 + np.arange(n_x), n_x * (k + 1) + np.arange(n_x), one)
+            out.add(*block("jx", k, r0, n_x * k))
+            out.add(*block("js", k, r0, o_s + n * k))
+            out.add(r0 + np.arange(n_x), n_x * (k + 1) + np.arange(n_x), one)
         n_eq = n_x * (horizon + 1)
         # Soft rows: c_k - sigma_k <= 1, then c_k + sigma_k >= -1, then sigma_k >= 0.
         for side, sign in enumerate((minus, one)):
             for k in range(horizon):
                 r0 = n_eq + n_c * (k + side * horizon)
-                add(*block("cx", k, r0, n_x * (k + 1)))
-                add(r0 + np.arange(n_c), np.full(n_c, o_c + k), sign)
+                out.add(*block("cx", k, r0, n_x * (k + 1)))
+                out.add(r0 + np.arange(n_c), np.full(n_c, o_c + k), sign)
         n_rows = n_eq + 2 * n_c * horizon
-        add(n_rows + np.arange(horizon), o_c + np.arange(horizon), one)
+        out.add(n_rows + np.arange(horizon), o_c + np.arange(horizon), one)
         n_rows += horizon
         if self._voltage is not None:
             k_rows = n_rows + np.arange(n * horizon)
-            add(k_rows, o_s + np.arange(n * horizon), ac + np.tile(np.arange(n), horizon))
+            out.add(k_rows, o_s + np.arange(n * horizon), ac + np.tile(np.arange(n), horizon))
             rotor = np.array([n_x * k + 12 + i for k in range(horizon) for i in range(n)])
-            add(k_rows, rotor, as_ + np.tile(np.arange(n), horizon))
+            out.add(k_rows, rotor, as_ + np.tile(np.arange(n), horizon))
             n_rows += n * horizon
         self._v_rows = n_rows
-        add(n_rows + np.arange(n * horizon), o_s + np.arange(n * horizon), one)
-        self._a_tags, self._a_src = _pattern(rows, cols, srcs, (n_rows + n * horizon, n_w))
-        rows, cols, srcs = [], [], []
-        for k in range(horizon):
-            add(*block("hx", k, n_x * (k + 1), n_x * (k + 1)))
-        add(o_s + np.arange(n * horizon), o_s + np.arange(n * horizon), rw)
-        add(o_c + np.arange(horizon), o_c + np.arange(horizon), sw)
-        self._p_tags, self._p_src = _pattern(rows, cols, srcs, (n_w, n_w), upper=True)
+        out.add(n_rows + np.arange(n * horizon), o_s + np.arange(n * horizon), one)
         self.n_eq, self.n_rows = n_eq, n_rows + n * horizon
-        self._values = np.zeros(start[-1])
-        self._values[[one, minus, rw, sw]] = (1.0, -1.0, self._input_weight, self._slack_weight)
-        if self._voltage is not None:
-            self._values[ac : ac + n], self._values[as_ : as_ + n] = self._voltage[:2]
-        self._slices = [slice(start[i], start[i + 1]) for i in (2, 3, 4, 5)]
-        self._q = np.zeros(n_w)
-        self._lower, self._upper = np.zeros(self.n_rows), np.zeros(self.n_rows)
+        self._a_tags, self._a_src = out.pattern((self.n_rows, sum(self.sizes)))
+
+    def _hessian_pattern(self, block, start) -> None:
+        """``P`` (upper triangle): the state blocks, the inputs' and the slacks' weights."""
+        horizon, n_x, n = self.horizon, self.n_x, self.n
+        o_s, o_c = self.sizes[0], self.sizes[0] + self.sizes[1]
+        out = _Triplets()
+        for k in range(horizon):
+            out.add(*block("hx", k, n_x * (k + 1), n_x * (k + 1)))
+        out.add(o_s + np.arange(n * horizon), o_s + np.arange(n * horizon), start[6])
+        out.add(o_c + np.arange(horizon), o_c + np.arange(horizon), start[7])
+        n_w = sum(self.sizes)
+        self._p_tags, self._p_src = out.pattern((n_w, n_w), upper=True)
 
     def _setup(self, settings: dict) -> None:
         self._settings = settings
@@ -283,8 +307,8 @@ class ShootingQp:
 
         ``ref`` (N, n_e) references of ``x_1..x_N``; ``s_ref`` (N, n) input references.
         """
-        n_xs, n_s, n_sig = self.sizes
-        n_x, n_eq, n, horizon = self.n_x, self.n_eq, self.n, self.horizon
+        n_xs, n_s, _ = self.sizes
+        n_x = self.n_x
         if self._unconstrained is not None:
             found = self._unconstrained.try_step(w, x0, ref.ravel(), s_ref.ravel(), d)
             if found is not None:
@@ -299,6 +323,31 @@ class ShootingQp:
         values = self._values
         for piece, part in zip(self._slices, (jx, js, hx, cx), strict=True):
             values[piece] = part
+        q, low, high = self._vectors(w, x0, s_ref, (dfc, gx, c))
+        p_x, a_x = values[self._p_src], values[self._a_src]
+        with solver_output_to_log():
+            info, dw = self._solve(p_x, a_x, q, low, high)
+        if dw is None:
+            return self._reinitialise(w, x0, d, 0)
+        solved = report(info, self._real_time)
+        if not (solved.usable and np.all(np.isfinite(dw))):
+            return self._reinitialise(w, x0, d, solved.iterations)
+        guarded = not solved.exact
+        w_new = self.simulate(w + dw, x0, d) if guarded else w + dw
+        return SqpStep(
+            w=w_new,
+            solved=True,
+            guarded=guarded,
+            iteration_limited=solved.iteration_limited,
+            time_limited=solved.time_limited,
+            iterations=solved.iterations,
+        )
+
+    def _vectors(self, w, x0, s_ref, stage_vectors):
+        """OSQP's ``q``, ``l`` and ``u`` at ``w`` from the stage vectors ``(defect, gx, c)``."""
+        dfc, gx, c = stage_vectors
+        n_xs, n_s, n_sig = self.sizes
+        n_x, n_eq, n, horizon = self.n_x, self.n_eq, self.n, self.horizon
         s = w[n_xs : n_xs + n_s]
         sigma = w[n_xs + n_s :]
         q = self._q
@@ -324,24 +373,7 @@ class ShootingQp:
             low[rows], high[rows] = v_low - volts, v_high - volts
         low[self._v_rows :] = self._box[0] - s
         high[self._v_rows :] = self._box[1] - s
-        p_x, a_x = values[self._p_src], values[self._a_src]
-        with solver_output_to_log():
-            info, dw = self._solve(p_x, a_x, q, low, high)
-        if dw is None:
-            return self._reinitialise(w, x0, d, 0)
-        solved = report(info, self._real_time)
-        if not (solved.usable and np.all(np.isfinite(dw))):
-            return self._reinitialise(w, x0, d, solved.iterations)
-        guarded = not solved.exact
-        w_new = self.simulate(w + dw, x0, d) if guarded else w + dw
-        return SqpStep(
-            w=w_new,
-            solved=True,
-            guarded=guarded,
-            iteration_limited=solved.iteration_limited,
-            time_limited=solved.time_limited,
-            iterations=solved.iterations,
-        )
+        return q, low, high
 
     def _solve(self, p_x, a_x, q, low, high):
         """Update OSQP's data and solve: ``(info, dw)``, ``dw`` None when an update failed
