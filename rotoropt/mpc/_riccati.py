@@ -82,13 +82,22 @@ def _backward_step(n_x: int, n: int, input_weight: float, a_pattern, b_pattern) 
     )
 
 
-def _forward_step(n_x: int, n: int, a_pattern, b_pattern) -> ca.Function:
-    """``(dx_k, A, B, c, K, kff) -> (dx_{k+1}, ds_k)``."""
+def _forward_step(n_x: int, n: int, input_weight: float, a_pattern, b_pattern) -> ca.Function:
+    """``(dx_k, A, B, c, K, kff, q, P_{k+1}, p_{k+1}) -> (dx_{k+1}, ds_k, g_k)``, with
+    ``g_k = q + r ds_k + B' (P_{k+1} dx_{k+1} + p_{k+1})`` the cost's gradient in ``s_k``
+    along the dynamics: the multiplier of a pinned input's box row (``P`` upper triangle)."""
     sym = ca.SX.sym
     x, a, b, c = sym("dx", n_x), sym("A", a_pattern), sym("B", b_pattern), sym("c", n_x)
-    k_mat, k_vec = sym("K", n, n_x), sym("kff", n)
+    k_mat, k_vec, q = sym("K", n, n_x), sym("kff", n), sym("q", n)
+    p_upper, p_vec = sym("P", ca.Sparsity.upper(n_x)), sym("p", n_x)
     u = k_mat @ x + k_vec
-    return ca.Function("riccati_forward", [x, a, b, c, k_mat, k_vec], [a @ x + b @ u + c, u])
+    x_next = a @ x + b @ u + c
+    gradient = q + input_weight * u + b.T @ (ca.triu2symm(p_upper) @ x_next + p_vec)
+    return ca.Function(
+        "riccati_forward",
+        [x, a, b, c, k_mat, k_vec, q, p_upper, p_vec],
+        [x_next, u, gradient],
+    )
 
 
 def _reverse(matrix, width: int, horizon: int):
@@ -98,7 +107,8 @@ def _reverse(matrix, width: int, horizon: int):
 
 
 def _sweeps(data: dict, horizon: int, n_x: int, n: int, input_weight: float):
-    """Backward and forward Riccati sweeps: ``(dx (n_x, N + 1), ds (n, N))``.
+    """Backward and forward Riccati sweeps: ``(dx (n_x, N + 1), ds (n, N), g (n, N))``,
+    ``g`` the cost's gradient in the inputs (:func:`_forward_step`).
 
     ``data``: the stage Function's outputs as MX (``jx, js, defect, hx, gx``), the input
     gradients ``q`` (n, N), the masks ``free`` and known steps ``delta`` (n, N), and
@@ -113,9 +123,9 @@ def _sweeps(data: dict, horizon: int, n_x: int, n: int, input_weight: float):
     patterns = (a_all[:, :n_x].sparsity(), b_all[:, :n].sparsity())
     back = _backward_step(n_x, n, input_weight, *patterns).mapaccum("riccati_sweep", horizon, 2)
     rev = lambda m, width: _reverse(m, width, horizon)  # noqa: E731
-    _, _, gains, feedforward = back(
-        hx[:, n_x * (horizon - 1) :],
-        gx[:, horizon - 1],
+    terminal = (hx[:, n_x * (horizon - 1) :], gx[:, horizon - 1])
+    matrices, vectors, gains, feedforward = back(
+        *terminal,
         rev(a_all, n_x),
         rev(b_all, n),
         rev(c_all, 1),
@@ -125,10 +135,21 @@ def _sweeps(data: dict, horizon: int, n_x: int, n: int, input_weight: float):
         rev(data["free"], 1),
         rev(data["delta"], 1),
     )
-    forward = _forward_step(n_x, n, *patterns).mapaccum("riccati_rollout", horizon, 1)
+    # (P, p) of x_{k+1}, k = 0..N-1: the sweep's outputs for x_1..x_{N-1}, then x_N's.
+    forward = _forward_step(n_x, n, input_weight, *patterns)
     dx0 = data["dx0"]
-    dx_next, ds = forward(dx0, a_all, b_all, c_all, rev(gains, n_x), rev(feedforward, 1))
-    return ca.horzcat(dx0, dx_next), ds
+    dx_next, ds, gradient = forward.mapaccum("riccati_rollout", horizon, 1)(
+        dx0,
+        a_all,
+        b_all,
+        c_all,
+        rev(gains, n_x),
+        rev(feedforward, 1),
+        data["q"],
+        ca.horzcat(_reverse(matrices[:, : n_x * (horizon - 1)], n_x, horizon - 1), terminal[0]),
+        ca.horzcat(_reverse(vectors[:, : horizon - 1], 1, horizon - 1), terminal[1]),
+    )
+    return ca.horzcat(dx0, dx_next), ds, gradient
 
 
 def _margins(data: dict, dx, ds, horizon: int, n_x: int, voltage):
@@ -136,13 +157,14 @@ def _margins(data: dict, dx, ds, horizon: int, n_x: int, voltage):
     zero slack (``1 - |c_k + C_k dx_{k+1}|``), the input box of the free inputs (a pinned
     input's step is its known offset, so its rows hold) and the voltage range."""
     c, cx, inputs, free = data["c"], data["cx"], data["inputs"], data["free"]
+    gradient, side = data["gradient"], data["side"]
     n_c = c.numel() // horizon
     c = ca.reshape(c, n_c, horizon)
     soft = [c[:, k] + cx[:, k * n_x : (k + 1) * n_x] @ dx[:, k + 1] for k in range(horizon)]
     s_new = inputs + ds
     low, high = (ca.reshape(data[key], s_new.shape) for key in ("low", "high"))
     margins = [1 - ca.fabs(ca.vertcat(*soft)), ca.vec(free * (s_new - low)),
-               ca.vec(free * (high - s_new))]  # fmt: skip
+               ca.vec(free * (high - s_new)), ca.vec(side * gradient)]  # fmt: skip
     if voltage is not None:
         a_c, a_s = (ca.repmat(ca.DM(v), 1, horizon) for v in voltage)
         rotors = data["states"][12:, :horizon] + dx[12:, :horizon]
@@ -151,7 +173,8 @@ def _margins(data: dict, dx, ds, horizon: int, n_x: int, voltage):
     return ca.mmin(ca.vertcat(*margins))
 
 
-_NAMES = ("w", "x0", "ref", "s_ref", "d", "M", "low", "high", "v_low", "v_high", "free")
+_NAMES = ("w", "x0", "ref", "s_ref", "d", "M", "low", "high", "v_low", "v_high", "free", "pin",
+          "side")  # fmt: skip
 """The inputs of :func:`riccati_function`, in order."""
 
 
@@ -171,6 +194,8 @@ def _arguments(stages, horizon: int, n_x: int, n: int, n_e: int, voltage: bool) 
         "v_low": n_v,
         "v_high": n_v,
         "free": n_s,
+        "pin": n_s,
+        "side": n_s,
     }
     return {name: ca.MX.sym(name, sizes[name]) for name in _NAMES}
 
@@ -207,7 +232,7 @@ def riccati_function(stages: ca.Function, horizon: int, n_x: int, n: int, n_e: i
     """
     n_xs, n_s = n_x * (horizon + 1), n * horizon
     args = _arguments(stages, horizon, n_x, n, n_e, voltage is not None)
-    w, x0, ref, s_ref, d, weights, free = (args[k] for k in _NAMES[:6] + ("free",))
+    w, x0, ref, s_ref, d, weights = (args[k] for k in _NAMES[:6])
     limits = {key: args[key] for key in _NAMES[6:10]}
     states = ca.reshape(w[:n_xs], n_x, horizon + 1)
     inputs = ca.reshape(w[n_xs : n_xs + n_s], n, horizon)
@@ -220,11 +245,12 @@ def riccati_function(stages: ca.Function, horizon: int, n_x: int, n: int, n_e: i
         ca.reshape(weights, stages.size_in(5)),
     )
     data = dict(zip(("jx", "js", "defect", "hx", "gx", "c", "cx"), outputs, strict=True))
-    data.update(limits, states=states, inputs=inputs, free=ca.reshape(free, n, horizon))
+    data.update(limits, states=states, inputs=inputs)
+    data.update({key: ca.reshape(args[key], n, horizon) for key in ("free", "pin", "side")})
     data["q"] = input_weight * (inputs - ca.reshape(s_ref, n, horizon))
-    data["delta"] = ca.reshape(limits["low"], n, horizon) - inputs
+    data["delta"] = data["pin"] - inputs
     data["dx0"] = x0 - states[:, 0]
-    dx, ds = _sweeps(data, horizon, n_x, n, input_weight)
+    dx, ds, data["gradient"] = _sweeps(data, horizon, n_x, n, input_weight)
     margin = _margins(data, dx, ds, horizon, n_x, voltage)
     dw = ca.vertcat(ca.vec(dx), ca.vec(ds), -w[n_xs + n_s :])
     # fmin drops NaN operands (C's fmin), so the margin cannot flag a non-finite step: the
@@ -241,13 +267,20 @@ def riccati_function(stages: ca.Function, horizon: int, n_x: int, n: int, n_e: i
 class UnconstrainedStep:
     """The Riccati answer of the RTI QP, used when it is the QP's solution.
 
-    ``function`` is :func:`riccati_function`'s (compiled or not). :meth:`try_step` returns
-    the new iterate, or ``None`` when an inequality row of the QP would not hold (or a
-    value is not finite): then the full QP must be solved.
+    ``function`` is :func:`riccati_function`'s (compiled or not); ``inputs`` the slice of
+    the inputs in the iterate. :meth:`try_step` returns the new iterate, or ``None`` when
+    it cannot give the QP's solution (then the full QP must be solved): first with only the
+    failed rotors pinned; if a row does not hold, once more with every input that left its
+    box pinned at the bound it crossed (a guess of the active set: the opposite rotor of a
+    failed one on a PNPNPN hexacopter sits at zero speed). That answer is the QP's
+    solution when every other row holds and each such pin's multiplier (the cost's
+    gradient in that input) pushes against its bound.
     """
 
-    def __init__(self, function: ca.Function) -> None:
+    def __init__(self, function: ca.Function, inputs: slice) -> None:
         self._function = BufferedFunction(function)
+        self._inputs = inputs
+        self._free = self._pin = None
 
     def set_weights(self, flat: np.ndarray) -> None:
         """The state weights ``M_k``, flat as the stage Function takes them."""
@@ -260,11 +293,37 @@ class UnconstrainedStep:
         if voltage is not None:
             args[8][:], args[9][:] = voltage
         # A pinned input (a failed rotor's box is one point) is eliminated by the sweep.
-        args[10][:] = box[0] < box[1]
+        self._free = (box[0] < box[1]).astype(float)
+        self._pin = np.array(box[0], dtype=float)
+        self._pins(self._free, self._pin, 0.0)
+
+    def _pins(self, free, pin, side) -> None:
+        args = self._function.args
+        args[10][:], args[11][:], args[12][:] = free, pin, side
 
     def try_step(self, w, x0, ref, s_ref, d) -> tuple[np.ndarray, np.ndarray] | None:
-        """``(w_new, dw)`` if the unconstrained answer satisfies every row, else ``None``."""
+        """``(w_new, dw)`` if the Riccati answer is the QP's solution, else ``None``."""
         dw, margin, total = self._function(w, x0, ref, s_ref, d)
-        if not (margin[0] >= 0.0 and math.isfinite(total[0])):
+        if margin[0] >= 0.0 and math.isfinite(total[0]):
+            return w + dw, dw.copy()
+        if not math.isfinite(total[0]):
             return None
-        return w + dw, dw.copy()
+        low, high = self._function.args[6], self._function.args[7]
+        s_new = w[self._inputs] + dw[self._inputs]
+        below, above = (s_new < low) & (self._free > 0), (s_new > high) & (self._free > 0)
+        if not (below.any() or above.any()):
+            return None  # a soft or voltage row: OSQP
+        pinned = below | above
+        side = below.astype(float) - above
+        self._pins(
+            np.where(pinned, 0.0, self._free),
+            np.where(above, high, np.where(below, low, self._pin)),
+            side,
+        )
+        try:
+            dw, margin, total = self._function(w, x0, ref, s_ref, d)
+        finally:
+            self._pins(self._free, self._pin, 0.0)
+        if margin[0] >= 0.0 and math.isfinite(total[0]):
+            return w + dw, dw.copy()
+        return None

@@ -137,7 +137,8 @@ class ShootingQp:
         if riccati:
             linear = None if voltage is None else voltage[:2]
             fast = riccati_function(mapped, horizon, n_x, n, n_e, input_weight, linear)
-            self._unconstrained = UnconstrainedStep(compiled_or_vm(fast, compiled)[0])
+            inputs = slice(n_x * (horizon + 1), n_x * (horizon + 1) + n * horizon)
+            self._unconstrained = UnconstrainedStep(compiled_or_vm(fast, compiled)[0], inputs)
         mapped, self.compiled = compiled_or_vm(mapped, compiled)
         self._stages = BufferedFunction(mapped)
         # x_1..x_N from x_0 and the inputs (the disturbance repeated per step).
