@@ -140,3 +140,35 @@ def test_pinned_inputs_set_the_free_mask(models):
     np.testing.assert_array_equal(free.reshape(-1, 6), np.tile([0.0, 1, 1, 1, 1, 1], (20, 1)))
     mpc.set_rotor_health(np.ones(6))
     assert np.all(free == 1.0)
+
+
+def test_active_box_rows_pinned_give_the_qp_solution(models):
+    """Rotor 1 of the hexacopter failed: the balanced hover stops rotor 4 too, at the bottom
+    of its box, where the plain Riccati answer dips below it. The second pass pins those
+    inputs at the bound; near that hover its answer is OSQP's solution of the same QP
+    (solved to 1e-10, as above), with rotor 4 on its bound in some stages."""
+    mpc = NonlinearMpc(models("hexacopter"), config=_EXACT, compiled=False)
+    mpc.set_rotor_health(np.array([0.0, 1, 1, 1, 1, 1]))
+    state = np.zeros(12)
+    state[2] = -1.0
+    rows = np.zeros((21, 11))
+    rows[:, 2] = -1.0
+    calls, real_step = _recorded_step(mpc)
+    for _ in range(8):  # into the failure's hover
+        mpc.solve(state, rows)
+    qp, route = mpc._qp, mpc._qp._unconstrained
+    second_pass = []
+    for args in calls:
+        w, x0, ref, s_ref, d = args
+        first = route._function(w, x0, ref.ravel(), s_ref.ravel(), d)[1][0]
+        found = route.try_step(w, x0, ref.ravel(), s_ref.ravel(), d)
+        if first < 0 and found is not None:  # the plain answer left the box
+            second_pass.append((args, found[0]))
+    assert second_pass
+    args, fast = second_pass[-1]
+    n_xs, n_s = qp.sizes[:2]
+    rotor_4 = fast[n_xs : n_xs + n_s].reshape(-1, 6)[:, 3]
+    assert np.any(rotor_4 == mpc.health.low[3]) and np.all(rotor_4 >= mpc.health.low[3])
+    slow = _osqp_answer(qp, real_step, args)
+    assert slow.iterations > 0
+    np.testing.assert_allclose(fast, slow.w, rtol=0, atol=1e-6)
