@@ -220,15 +220,14 @@ def riccati_function(stages: ca.Function, horizon: int, n_x: int, n: int, n_e: i
     Returns
     -------
     casadi.Function
-        ``(w, x0, ref, s_ref, d, M, low, high, v_low, v_high, free) -> (dw, margin,
-        total)``: the step ``dw`` of the iterate (states, inputs, and the slacks to zero)
-        and the smallest margin of the QP's inequality rows at ``w + dw``: the soft rows
-        with zero slack (``1 - |c_k + C_k dx_{k+1}|``, the quantities relative to their
-        limits), the input box ``[low, high]`` and the voltage range ``[v_low, v_high]``
-        (each (N n,); empty without ``voltage``). ``free`` (N n,) is 1 for an input in
-        its box and 0 for a pinned one (``low = high``: a failed rotor's), whose step is
-        ``low - s``. ``margin >= 0``: every row holds. ``total``, the sum of ``dw``, is
-        finite only when every entry is.
+        ``(w, x0, ref, s_ref, d, M, low, high, v_low, v_high, free, pin, side) -> (dw,
+        margin, total)``: the step ``dw`` (states, inputs, the slacks to zero) and the
+        smallest margin at ``w + dw`` of the soft rows with zero slack (``1 - |c_k + C_k
+        dx_{k+1}|``), the input box ``[low, high]``, the voltage range (each (N n,), empty
+        without ``voltage``) and the pins' multipliers (``side`` times the cost's gradient
+        in each input: +1 for a pin at a lower bound, -1 at an upper one, 0 for none or a
+        failed rotor's). ``free`` (N n,) is 0 for an input pinned at ``pin``. ``total``,
+        the sum of ``dw``, is finite only when every entry is.
     """
     n_xs, n_s = n_x * (horizon + 1), n * horizon
     args = _arguments(stages, horizon, n_x, n, n_e, voltage is not None)

@@ -29,11 +29,11 @@ from dataclasses import dataclass
 
 import numpy as np
 import osqp
-import scipy.sparse as sp
 
 from rotoropt._util.codegen import compiled_or_vm
 from rotoropt._util.fast_call import BufferedFunction
 from rotoropt.mpc._osqp_call import report, solver_output_to_log, update_failed
+from rotoropt.mpc._qp_pattern import Triplets
 from rotoropt.mpc._riccati import UnconstrainedStep, riccati_function
 from rotoropt.mpc._shooting_stage import stage_function
 from rotoropt.physics._rigid_body import ROTOR_SPEEDS
@@ -41,36 +41,6 @@ from rotoropt.physics._rigid_body import ROTOR_SPEEDS
 __all__ = ["ShootingQp", "SqpStep"]
 # OSQP reads bounds at or beyond this value as infinite (OSQP_INFTY).
 _INFINITY = 1e30
-
-
-def _pattern(rows, cols, sources, shape, *, upper=False):
-    """CSC pattern of COO entries, and for each CSC entry the index of its source value."""
-    rows, cols, sources = (np.concatenate(v) for v in (rows, cols, sources))
-    if upper:
-        keep = rows <= cols
-        rows, cols, sources = rows[keep], cols[keep], sources[keep]
-    tags = sp.csc_matrix((np.arange(1, len(rows) + 1, dtype=float), (rows, cols)), shape=shape)
-    tags.sort_indices()
-    if tags.nnz != len(rows):
-        raise RuntimeError("internal: duplicate entries in the QP pattern")
-    order = tags.data.astype(int) - 1
-    return tags, sources[order]
-
-
-class _Triplets:
-    """COO entries of a QP matrix and the value-vector index of each, gathered block by block."""
-
-    def __init__(self) -> None:
-        self.rows, self.cols, self.sources = [], [], []
-
-    def add(self, rows, cols, sources) -> None:
-        shape = np.asarray(rows).shape
-        self.rows.append(np.asarray(rows).ravel())
-        self.cols.append(np.asarray(cols).ravel())
-        self.sources.append(np.broadcast_to(np.asarray(sources), shape).ravel())
-
-    def pattern(self, shape, *, upper=False):
-        return _pattern(self.rows, self.cols, self.sources, shape, upper=upper)
 
 
 @dataclass(frozen=True, eq=False)
@@ -194,7 +164,7 @@ class ShootingQp:
         horizon, n_x, n, n_c = self.horizon, self.n_x, self.n, self.n_c
         o_s, o_c = self.sizes[0], self.sizes[0] + self.sizes[1]
         one, minus, ac, as_ = (start[i] for i in (0, 1, 8, 9))
-        out = _Triplets()
+        out = Triplets()
         out.add(np.arange(n_x), np.arange(n_x), one)  # x_0 = x0
         for k in range(horizon):
             r0 = n_x * (k + 1)
@@ -226,7 +196,7 @@ class ShootingQp:
         """``P`` (upper triangle): the state blocks, the inputs' and the slacks' weights."""
         horizon, n_x, n = self.horizon, self.n_x, self.n
         o_s, o_c = self.sizes[0], self.sizes[0] + self.sizes[1]
-        out = _Triplets()
+        out = Triplets()
         for k in range(horizon):
             out.add(*block("hx", k, n_x * (k + 1), n_x * (k + 1)))
         out.add(o_s + np.arange(n * horizon), o_s + np.arange(n * horizon), start[6])
