@@ -232,6 +232,7 @@ def run(quick: bool = False, peers=None) -> dict:
             "the step took the exact Riccati answer (no inequality row active), OSQP otherwise.",
         ]
     lines += ["", *_goal_lines(by), "", *_fast_circle(model, quick, compiled, figures)]
+    lines += ["", *_rotor_failure(quick, compiled, figures)]
     lines += [
         "",
         "`QP iterations` 0: the unconstrained answer met every row, so it is the QP's exact "
@@ -318,6 +319,43 @@ def _fast_circle(model, quick: bool, compiled, figures: list) -> list[str]:
         out.append(
             f"| linearisation={mode!r} | {rmse:.2f} | {step['median']:.3f} | "
             f"{np.percentile(times, 99):.3f} | {controller.statistics().failures} |"
+        )
+    return out
+
+
+def _rotor_failure(quick: bool, compiled, figures: list) -> list[str]:
+    """The comparison study's rotor failure (hexacopter hold, rotor 1 fails at 1 s): the
+    NMPC's steps after the fault, with the Riccati route (pinned inputs eliminated) and
+    with OSQP on every step, in the same run."""
+    model = rotoropt.Model(rotoropt.load_vehicle("hexacopter"))
+    reference = rotoropt.references.hold((0.0, 0.0, -1.0))
+    fault_at, duration = (0.2, 0.4) if quick else (1.0, 6.0)
+    faults = rotoropt.Disturbances(faults=(rotoropt.disturbances.RotorFault(0, at=fault_at),))
+    out = [
+        f"Rotor failure (hexacopter hold, rotor 1 fails at {fault_at:g} s, the comparison "
+        f"study's case), {duration:g} s: the NMPC's control steps after the fault.",
+        "",
+        "| nonlinear MPC RTI, 12 + 6 states | median step after the fault (ms) | p99 (ms) "
+        "| QP iterations (median, whole flight) | RMSE (mm) |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    case = f"hexacopter rotor failure, {duration:g} s, 50 Hz, N = 20"
+    for label, riccati in (("Riccati route (default)", True), ("OSQP every step", False)):
+        controller = _Timed(
+            rotoropt.NonlinearMpc(model, reference=reference, compiled=compiled, riccati=riccati)
+        )
+        result = rotoropt.fly(
+            model, reference, controller=controller, duration=duration, compiled=compiled,
+            disturbances=faults,
+        )  # fmt: skip
+        times = np.asarray(controller.wall[round(fault_at * controller.rate) :]) * 1e3
+        step = summary(times)
+        figures.append(Figure(SECTION, case, f"NMPC {label}, time per step after the fault",
+                              "ms", **step))  # fmt: skip
+        out.append(
+            f"| {label} | {step['median']:.3f} | {np.percentile(times, 99):.3f} | "
+            f"{controller.statistics().iterations_median:g} | "
+            f"{result.metrics().rmse * 1e3:.2f} |"
         )
     return out
 
