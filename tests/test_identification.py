@@ -18,7 +18,6 @@ from rotoropt.identification import (
     read_csv,
     read_log,
     resample,
-    vehicle_toml,
 )
 from rotoropt.identification._excitation import excitation
 from rotoropt.identification._unknowns import unknowns
@@ -103,19 +102,6 @@ def test_scaling_every_force_and_inertia_together_is_named_unidentifiable(flight
     assert report.rank == len(result.names) - 1
     assert len(report.unidentifiable) == 1 and "mass" in report.unidentifiable[0]
     assert not np.isfinite(result.std_error).all()
-
-
-@pytest.mark.parametrize("preset", ro.preset_names())
-def test_vehicle_file_round_trip(preset, tmp_path):
-    vehicle = ro.load_vehicle(preset)
-    path = tmp_path / "v.toml"
-    path.write_text(vehicle_toml(vehicle, comment="a test"))
-    back = ro.load_vehicle(path)
-    # Angles go through degrees and back: rounding of 1e-16 relative, nothing else moves.
-    np.testing.assert_allclose(
-        ro.Model(back).parameters.values, ro.Model(vehicle).parameters.values, rtol=1e-14
-    )
-    assert back.name == vehicle.name and back.aero == vehicle.aero
 
 
 def test_unknown_names_and_groups():

@@ -263,3 +263,32 @@ def test_bemt_geometry_keys(tmp_path):
 def test_presets_cite_their_source(name):
     vehicle = load_vehicle(name)
     assert vehicle.source == f"preset:{name}" and len(vehicle.citation) > 10
+
+
+@pytest.mark.parametrize("preset", rotoropt.preset_names())
+def test_load_save_load_gives_the_same_vehicle(preset, tmp_path):
+    # Every preset written by save_vehicle loads back to the same Vehicle. Angles go
+    # through degrees and back, so they may differ by rounding of 1e-16 relative; the
+    # model's parameter vector (every number the physics uses) must agree to 1e-14.
+    vehicle = load_vehicle(preset)
+    path = rotoropt.vehicle.save_vehicle(vehicle, tmp_path / "v.toml", comment="a\ntest")
+    assert path.read_text().startswith("# a\n# test\n")
+    back = load_vehicle(path)
+    np.testing.assert_allclose(
+        rotoropt.Model(back).parameters.values, rotoropt.Model(vehicle).parameters.values,
+        rtol=1e-14,
+    )  # fmt: skip
+    assert back.name == vehicle.name and back.aero == vehicle.aero
+    assert back.citation == vehicle.citation and back.description == vehicle.description
+    assert len(back.rotors) == len(vehicle.rotors)
+    for a, b in zip(back.rotors, vehicle.rotors, strict=True):
+        assert a.motor == b.motor and a.spin == b.spin and a.arm == b.arm
+        assert a.propeller.k_thrust == b.propeller.k_thrust
+    # Written again, the text is the same: nothing drifts from one round trip to the next.
+    again = rotoropt.vehicle.save_vehicle(back, tmp_path / "w.toml", comment="a\ntest")
+    assert again.read_text() == path.read_text()
+
+
+def test_save_vehicle_refuses_a_path_that_is_not_toml(tmp_path):
+    with pytest.raises(Exception, match="toml"):
+        rotoropt.vehicle.save_vehicle(load_vehicle("hummingbird"), tmp_path / "v.txt")

@@ -14,8 +14,10 @@
     Experiment design: a multisine reference within tilt and thrust limits, and the
     standard errors a flight along it would give (Fisher information), before flying.
 :func:`vehicle_toml`
-    A Vehicle as vehicle-file text.
+    A Vehicle as vehicle-file text (the same as :func:`rotoropt.vehicle.vehicle_toml`).
 """
+
+from rotoropt.vehicle._writer import vehicle_toml as vehicle_toml
 
 from ._excitation import Multisine as Multisine
 from ._excitation import excitation as excitation
@@ -31,7 +33,6 @@ from ._result import Identifiability as Identifiability
 from ._result import IdentificationResult as IdentificationResult
 from ._ulog import read_ulog as read_ulog
 from ._unknowns import FITTABLE as FITTABLE
-from ._vehicle_toml import vehicle_toml as vehicle_toml
 
 __all__ = [
     "FITTABLE",

@@ -119,6 +119,34 @@ def excitation(
     model = as_model(vehicle)
     if not (isinstance(duration, int | float) and duration > 4 * fade > 0):
         raise ValueError(f"duration = {duration!r} s: must exceed four fades ({4 * fade} s)")
+    freqs, amps, phases = _spectrum(duration, band, yaw_amplitude)
+
+    def build(gain: float) -> Multisine:
+        scaled = [tuple(gain * a) for a in amps[:3]] + [tuple(amps[3])]
+        return Multisine(
+            "excitation", tuple(float(c) for c in centre), tuple(freqs), tuple(scaled),
+            tuple(phases), float(duration), float(fade),
+        )  # fmt: skip
+
+    # The demand grows with the gain; bisect for the largest gain within the limits.
+    def feasible(gain: float) -> bool:
+        demand = reference_demand(
+            model, build(gain), duration, tilt_limit=tilt_limit, thrust_limit=thrust_limit
+        )
+        return demand.feasible
+
+    lo, hi = 0.0, 1.0
+    while feasible(hi):
+        lo, hi = hi, 2 * hi
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if feasible(mid) else (lo, mid)
+    return build(lo)
+
+
+def _spectrum(duration: float, band, yaw_amplitude: float):
+    """Per axis (north, east, down, yaw): frequencies (Hz), relative amplitudes (yaw's in
+    rad) and Schroeder phases, every fourth harmonic of ``1 / duration`` in ``band``."""
     low, high = (float(b) for b in band)
     if not 0 < low < high:
         raise ValueError(f"band = {band!r}: must be (low, high) Hz with 0 < low < high")
@@ -143,26 +171,7 @@ def excitation(
         phases.append(tuple(phase))
         amps.append(weight)
     amps[3] = amps[3] * yaw_amplitude / np.max(np.abs(_peak(freqs[3], amps[3], phases[3])))
-
-    def build(gain: float) -> Multisine:
-        scaled = [tuple(gain * a) for a in amps[:3]] + [tuple(amps[3])]
-        return Multisine(
-            "excitation", tuple(float(c) for c in centre), tuple(freqs), tuple(scaled),
-            tuple(phases), float(duration), float(fade),
-        )  # fmt: skip
-
-    # The demand grows with the gain; bisect for the largest gain within the limits.
-    lo, hi = 0.0, 1.0
-    while reference_demand(model, build(hi), duration, tilt_limit=tilt_limit,
-                           thrust_limit=thrust_limit).feasible:  # fmt: skip
-        lo, hi = hi, 2 * hi
-    for _ in range(30):
-        mid = 0.5 * (lo + hi)
-        demand = reference_demand(
-            model, build(mid), duration, tilt_limit=tilt_limit, thrust_limit=thrust_limit
-        )
-        lo, hi = (mid, hi) if demand.feasible else (lo, mid)
-    return build(lo)
+    return freqs, amps, phases
 
 
 def _peak(freqs, amps, phases) -> np.ndarray:

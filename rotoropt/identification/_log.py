@@ -17,6 +17,38 @@ from rotoropt.physics._rigid_body import STATE_NAMES
 __all__ = ["FlightLog", "resample"]
 
 
+def _checked_time(value, source: str) -> np.ndarray:
+    time = np.asarray(value, dtype=float).ravel()
+    if time.size < 3 or not np.all(np.isfinite(time)):
+        raise ValueError(f"{source}: time must hold at least 3 finite samples, got {time.size}")
+    step = np.diff(time)
+    if np.any(step <= 0):
+        k = int(np.argmax(step <= 0))
+        raise ValueError(
+            f"{source}: time must increase, but time[{k + 1}] = {time[k + 1]!r} "
+            f"<= time[{k}] = {time[k]!r}"
+        )
+    # A logger's clock jitters by microseconds; 1 % of a step is not a different grid.
+    if np.ptp(step) > 0.01 * np.median(step):
+        raise ValueError(
+            f"{source}: samples are not uniform (steps {step.min():.4g} .. "
+            f"{step.max():.4g} s); resample the log first (rotoropt.identification.resample)"
+        )
+    return time
+
+
+def _checked_state(value, n: int, source: str) -> np.ndarray:
+    state = np.array(value, dtype=float)
+    if state.shape != (n, 12):
+        raise ValueError(f"{source}: state has shape {state.shape}; expected ({n}, 12)")
+    if np.any(np.isinf(state)):
+        raise ValueError(f"{source}: state holds infinite values")
+    psi = state[:, 8]
+    good = np.isfinite(psi)
+    psi[good] = np.unwrap(psi[good])  # a yaw through +-pi is no 2 pi jump in a residual
+    return state
+
+
 @dataclass(frozen=True)
 class FlightLog:
     """Logged signals on one uniform time grid, SI units, rotoropt's frames.
@@ -47,34 +79,8 @@ class FlightLog:
     source: str = "<log>"
 
     def __post_init__(self) -> None:
-        time = np.asarray(self.time, dtype=float).ravel()
-        if time.size < 3 or not np.all(np.isfinite(time)):
-            raise ValueError(
-                f"{self.source}: time must hold at least 3 finite samples, got {time.size}"
-            )
-        step = np.diff(time)
-        if np.any(step <= 0):
-            k = int(np.argmax(step <= 0))
-            raise ValueError(
-                f"{self.source}: time must increase, but time[{k + 1}] = {time[k + 1]!r} "
-                f"<= time[{k}] = {time[k]!r}"
-            )
-        # A logger's clock jitters by microseconds; 1 % of a step is not a different grid.
-        if np.ptp(step) > 0.01 * np.median(step):
-            raise ValueError(
-                f"{self.source}: samples are not uniform (steps {step.min():.4g} .. "
-                f"{step.max():.4g} s); resample the log first (rotoropt.identification.resample)"
-            )
-        state = np.array(self.state, dtype=float)
-        if state.shape != (time.size, 12):
-            raise ValueError(
-                f"{self.source}: state has shape {state.shape}; expected ({time.size}, 12)"
-            )
-        if np.any(np.isinf(state)):
-            raise ValueError(f"{self.source}: state holds infinite values")
-        psi = state[:, 8]
-        good = np.isfinite(psi)
-        psi[good] = np.unwrap(psi[good])  # a yaw through +-pi is no 2 pi jump in a residual
+        time = _checked_time(self.time, self.source)
+        state = _checked_state(self.state, time.size, self.source)
         object.__setattr__(self, "time", time)
         object.__setattr__(self, "state", state)
         n = None
@@ -93,6 +99,9 @@ class FlightLog:
                 )
             n = array.shape[1]
             object.__setattr__(self, name, array)
+        self._check_rotor_inputs()
+
+    def _check_rotor_inputs(self) -> None:
         if self.rotor_speed is None and self.voltage is None:
             raise ValueError(
                 f"{self.source}: the log has neither rotor speeds nor motor voltages; "
@@ -166,6 +175,23 @@ def _block_mean(time: np.ndarray, t: np.ndarray, values: np.ndarray) -> np.ndarr
     return mean
 
 
+def _sample_mean(time: np.ndarray, t: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Mean over each new interval ``[time[k], time[k+1])`` of a continuous signal
+    sampled at instants ``t`` (the integral of its linear interpolant: exact for a signal
+    linear between samples; a simulator's rotor-speed states are such samples)."""
+    values = np.asarray(values, dtype=float).reshape(len(t), -1)
+    steps = 0.5 * (values[1:] + values[:-1]) * np.diff(t)[:, None]
+    cumulative = np.vstack([np.zeros(values.shape[1]), np.cumsum(steps, axis=0)])
+    # The integral at the new times: the trapezoid up to the sample before, plus the
+    # part of the next step, exact for the linear interpolant.
+    k = np.clip(np.searchsorted(t, time, side="right") - 1, 0, len(t) - 2)
+    h = (time - t[k])[:, None]
+    slope = (values[k + 1] - values[k]) / (t[k + 1] - t[k])[:, None]
+    integral = cumulative[k] + h * values[k] + 0.5 * h**2 * slope
+    step = time[1] - time[0]
+    return np.diff(integral, axis=0, append=integral[-1:] + values[-1] * step) / step
+
+
 def resample(
     *,
     rate: float,
@@ -176,6 +202,7 @@ def resample(
     voltage_time=None,
     voltage=None,
     source: str = "<log>",
+    speed_held: bool = True,
 ) -> FlightLog:
     """Align signals logged at different times onto one uniform grid at ``rate`` Hz.
 
@@ -190,6 +217,9 @@ def resample(
     state_time, state : (Ns,), (Ns, 12)
         Samples of the 12 states (NaN where missing).
     speed_time, rotor_speed : (Nw,), (Nw, n), optional
+        Rotor speeds, each held until the next (``speed_held``, as ESC telemetry reports
+        a count over its interval) or samples at instants of the continuous speed (a
+        simulator's states, ``speed_held=False``).
     voltage_time, voltage : (Nv,), (Nv, n), optional
     """
     if not (isinstance(rate, int | float) and np.isfinite(rate) and rate > 0):
@@ -207,7 +237,9 @@ def resample(
     return FlightLog(
         grid,
         _interpolate(grid, spans[0], state),
-        None if rotor_speed is None else _block_mean(grid, spans[1], rotor_speed),
+        None
+        if rotor_speed is None
+        else (_block_mean if speed_held else _sample_mean)(grid, spans[1], rotor_speed),
         None if voltage is None else _block_mean(grid, np.asarray(voltage_time), voltage),
         source,
     )

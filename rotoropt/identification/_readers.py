@@ -59,8 +59,9 @@ _GROUPS = {
 def log_from_flight(result, *, rate: float = 100.0, source: str | None = None) -> FlightLog:
     """A :class:`FlightLog` of a :class:`~rotoropt.FlightResult` at ``rate`` Hz.
 
-    States and rotor speeds are sampled, voltages averaged over each new interval
-    (they are held between physics steps). The states are the true plant states: add
+    States are sampled; rotor speeds (the simulator's states at instants) are averaged
+    over each new interval as the integral of their linear interpolant, voltages (held
+    between physics steps) as held signals. The states are the true plant states: add
     sensor noise to the log for a realistic test (as ``studies/identify.py`` does).
     """
     n = result.n_rotors
@@ -73,6 +74,7 @@ def log_from_flight(result, *, rate: float = 100.0, source: str | None = None) -
         voltage_time=result.time,
         voltage=result.voltage[:, :n],
         source=source or f"flight of {result.vehicle}",
+        speed_held=False,
     )
 
 
@@ -102,7 +104,9 @@ def _rotor_columns(table: dict, prefix: str) -> list[str]:
     return names
 
 
-def _log_from_columns(table: dict, source: str, rate: float | None) -> FlightLog:
+def _log_from_columns(
+    table: dict, source: str, rate: float | None, speed_held: bool = True
+) -> FlightLog:
     time = table["time"]
     state = np.column_stack([table.get(name, np.full(time.size, np.nan)) for name in STATE_NAMES])
     speeds = _rotor_columns(table, "Omega")
@@ -123,6 +127,7 @@ def _log_from_columns(table: dict, source: str, rate: float | None) -> FlightLog
         voltage_time=time,
         voltage=voltage,
         source=source,
+        speed_held=speed_held,
     )
 
 
@@ -135,7 +140,8 @@ def read_csv(path: str | Path, *, rate: float | None = None) -> FlightLog:
             f"{path}: no 'time' column, so not a rotoropt CSV; for another CSV write a "
             "column mapping (docs/identification.md) and pass the mapping .toml"
         )
-    return _log_from_columns(table, str(path), rate)
+    # rotoropt's rotor-speed columns are the simulator's states at instants.
+    return _log_from_columns(table, str(path), rate, speed_held=False)
 
 
 def _scale(units: dict, signal: str, where: str) -> float:

@@ -162,10 +162,8 @@ class IdentificationResult:
             "vehicle_problem": self.vehicle_problem,
         }
 
-    def vehicle_toml(self) -> str:
-        """The identified vehicle as a vehicle file, the fit recorded in its comments."""
-        from ._vehicle_toml import vehicle_toml
-
+    def _comment(self) -> str:
+        """The fit, as the comment lines of the identified vehicle's file."""
         if self.vehicle is None:
             raise ValueError(f"no identified vehicle to write: {self.vehicle_problem}")
         lines = [f"Identified by rotoropt from {self.log_source}", "Fitted (95 % intervals):"]
@@ -176,14 +174,20 @@ class IdentificationResult:
             )
         lines.append(f"Identifiability: {self.identifiability.summary()}")
         lines.append("Every other value is the starting vehicle's.")
-        return vehicle_toml(self.vehicle, comment="\n".join(lines))
+        return "\n".join(lines)
+
+    def vehicle_toml(self) -> str:
+        """The identified vehicle as a vehicle file, the fit recorded in its comments."""
+        from rotoropt.vehicle import vehicle_toml
+
+        return vehicle_toml(self.vehicle, comment=self._comment())
 
     def save(self, path: str | Path) -> Path:
-        """Write :meth:`vehicle_toml` to ``path`` atomically."""
-        from rotoropt._util.output import atomic_write_text, output_file
+        """Write :meth:`vehicle_toml` to ``path`` atomically
+        (:func:`rotoropt.vehicle.save_vehicle`)."""
+        from rotoropt.vehicle import save_vehicle
 
-        text = self.vehicle_toml()
-        return atomic_write_text(output_file(path, what="vehicle file", suffixes=(".toml",)), text)
+        return save_vehicle(self.vehicle, path, comment=self._comment())
 
     def plot(self, path: str | Path | None = None):
         """Residuals per signal over time; saved when ``path`` is given."""

@@ -108,17 +108,40 @@ def _step(model: Model, dt: float, motors: bool, z, p) -> ca.Function:
         return explicit_rk_step(f, dt, RK4, substeps=motor_substeps(model, dt))
     # The time fraction tau of the step rides along as the last state (tau_dot = 1/dt,
     # which RK4 integrates exactly), so each stage sees the rotor speed of its time: the
-    # interval's mean speed u[:n] with the slope u[n:] through the interval's middle.
-    xa, u = ca.SX.sym("x", 16), ca.SX.sym("u", 2 * n)
-    mean, slope = u[:n], u[n:]
+    # quadratic through the interval with mean u[:n], slope u[n:2n] and curvature
+    # u[2n:] at the interval's middle (see :func:`speed_profile`).
+    xa, u = ca.SX.sym("x", 16), ca.SX.sym("u", 3 * n)
+    mean, slope, curvature = u[:n], u[n : 2 * n], u[2 * n :]
+    s = (xa[15] - 0.5) * dt  # time from the interval's middle
+    speed = mean + s * slope + (s**2 - dt**2 / 12) * curvature
+    acceleration = slope + 2 * s * curvature
     # The rotors' acceleration reacts on the airframe (rotor inertia); the model's accel
     # form is dynamics_param when the acceleration is zero.
-    speed = mean + (xa[15] - 0.5) * dt * slope
-    body = model._dynamics_accel_param(xa[:N_BODY_STATES], speed, slope, xa[12:15], p)
+    body = model._dynamics_accel_param(xa[:N_BODY_STATES], speed, acceleration, xa[12:15], p)
     f = ca.Function("f", [xa, u, z], [ca.vertcat(body, 0, 0, 0, 1 / dt)])
     augmented = explicit_rk_step(f, dt, RK4)
     x = ca.SX.sym("x", 15)
     return ca.Function("step", [x, u, z], [augmented(ca.vertcat(x, 0), u, z)[:15]])
+
+
+def speed_profile(time: np.ndarray, mean: np.ndarray) -> np.ndarray:
+    """(N - 1, 3 n): per interval the mean, slope (rad/s^2) and curvature (rad/s^3) of the
+    rotor speeds at its middle, from their interval means (N, n).
+
+    The interval means fix the rotors' turns at every sample time exactly; the cubic
+    spline through those turns (not-a-knot) is C2, so its derivative, the speed, is a
+    C1 quadratic in each interval whose mean is the logged one, and its second
+    derivative, the rotors' acceleration, is continuous. Central differences of the
+    means instead put a kink in the acceleration at every sample and lag it: the rotor
+    inertia's reaction on the yaw axis then left the largest residual of a fit.
+    """
+    from scipy.interpolate import CubicSpline
+
+    dt = np.diff(time)
+    turns = np.vstack([np.zeros(mean.shape[1]), np.cumsum(mean[:-1] * dt[:, None], axis=0)])
+    spline = CubicSpline(time, turns, axis=0, bc_type="not-a-knot")
+    middle = time[:-1] + 0.5 * dt
+    return np.hstack([mean[:-1], spline(middle, 2), 0.5 * spline(middle, 3)])
 
 
 #: Compiler flags: -O1 compiles the ~80k-instruction step Jacobian in a third of -O3's
@@ -168,12 +191,7 @@ def shooting(
     # The wind is never logged: each segment estimates its own (a nuisance like the node).
     signals = np.hstack([signals, np.full((log.time.size, 3), np.nan)])
     names = names + WIND_NAMES
-    if motors:
-        inputs = log.voltage[:-1]
-    else:
-        # Central differences of the interval means give the rotors' acceleration.
-        slope = np.gradient(log.rotor_speed, log.dt, axis=0)
-        inputs = np.hstack([log.rotor_speed, slope])[:-1]
+    inputs = log.voltage[:-1] if motors else speed_profile(log.time, log.rotor_speed)
     mask = np.isfinite(signals).astype(float)
     count = -(-log.time.size // samples)
     return Shooting(

@@ -73,25 +73,7 @@ def _topic(ulog, name: str):
     return min(found, key=lambda d: d.multi_id) if found else None
 
 
-def read_ulog(
-    path: str | Path,
-    *,
-    rate: float = 100.0,
-    motor_order: tuple[int, ...] | None = None,
-    v_max: float | None = None,
-    pwm: tuple[float, float] = (1000.0, 2000.0),
-) -> FlightLog:
-    """A PX4 ``.ulg`` as a :class:`FlightLog` on a ``rate`` Hz grid (see the module doc).
-
-    Parameters
-    ----------
-    motor_order : tuple of int, optional
-        ``motor_order[i]`` is the PX4 ESC/output index of the vehicle file's rotor ``i``.
-    v_max : float, V, optional
-        Supply voltage for turning ``actuator_outputs`` into voltages.
-    pwm : (float, float)
-        PWM of zero and of full throttle (us).
-    """
+def _open(path):
     try:
         from pyulog import ULog
     except ImportError:
@@ -102,26 +84,25 @@ def read_ulog(
         ulog = ULog(str(path), list(TOPICS))
     except Exception as error:  # pyulog raises several types for a damaged file
         raise ValueError(f"{path}: not a readable ULog file ({error})") from None
-    attitude = _topic(ulog, "vehicle_attitude")
-    rates = _topic(ulog, "vehicle_angular_velocity")
-    if attitude is None or rates is None:
+    if _topic(ulog, "vehicle_attitude") is None or _topic(ulog, "vehicle_angular_velocity") is None:
         raise ValueError(
             f"{path}: the log needs vehicle_attitude and vehicle_angular_velocity; it has "
             f"{sorted({d.name for d in ulog.data_list})}"
         )
-    start = min(d.data["timestamp"][0] for d in ulog.data_list)
+    return ulog
 
-    def seconds(topic):
-        return (topic.data["timestamp"].astype(np.int64) - int(start)) * 1e-6
 
+def _states(ulog, seconds) -> tuple[np.ndarray, np.ndarray]:
+    """The state time base (the rate topic's, the fastest in PX4 logs) and the (n, 12)
+    states on it; position and velocity NaN where ``vehicle_local_position`` is absent."""
+    attitude = _topic(ulog, "vehicle_attitude")
+    rates = _topic(ulog, "vehicle_angular_velocity")
     t_att = seconds(attitude)
     euler = euler_from_quaternion(np.column_stack([attitude.data[f"q[{i}]"] for i in range(4)]))
     euler[:, 2] = np.unwrap(euler[:, 2])
     t_rates = seconds(rates)
-    body_rates = np.column_stack([rates.data[f"xyz[{i}]"] for i in range(3)])
-    # One state time base: the rate topic's (the fastest in PX4 logs).
     state = np.full((t_rates.size, 12), np.nan)
-    state[:, RATES] = body_rates
+    state[:, RATES] = np.column_stack([rates.data[f"xyz[{i}]"] for i in range(3)])
     for k in range(3):
         state[:, 6 + k] = np.interp(t_rates, t_att, euler[:, k])
     position = _topic(ulog, "vehicle_local_position")
@@ -134,6 +115,11 @@ def read_ulog(
         for k in range(3):
             state[:, k] = np.interp(t_rates, t_pos, ned[:, k], left=np.nan, right=np.nan)
             state[:, 3 + k] = np.interp(t_rates, t_pos, body[:, k], left=np.nan, right=np.nan)
+    return t_rates, state
+
+
+def _rotor_inputs(ulog, seconds, path, motor_order, v_max, pwm):
+    """``(speed_time, speeds rad/s, voltage_time, volts V)``, each pair None if not logged."""
     speed_time = speeds = volt_time = volts = None
     esc = _topic(ulog, "esc_status")
     if esc is not None:
@@ -153,9 +139,41 @@ def read_ulog(
             f"{path}: no esc_status (rotor speeds) and no actuator_outputs with v_max given: "
             "identification needs the rotors' inputs"
         )
+    return speed_time, speeds, volt_time, volts
+
+
+def read_ulog(
+    path: str | Path,
+    *,
+    rate: float = 100.0,
+    motor_order: tuple[int, ...] | None = None,
+    v_max: float | None = None,
+    pwm: tuple[float, float] = (1000.0, 2000.0),
+) -> FlightLog:
+    """A PX4 ``.ulg`` as a :class:`FlightLog` on a ``rate`` Hz grid (see the module doc).
+
+    Parameters
+    ----------
+    motor_order : tuple of int, optional
+        ``motor_order[i]`` is the PX4 ESC/output index of the vehicle file's rotor ``i``.
+    v_max : float, V, optional
+        Supply voltage for turning ``actuator_outputs`` into voltages.
+    pwm : (float, float)
+        PWM of zero and of full throttle (us).
+    """
+    ulog = _open(path)
+    start = min(d.data["timestamp"][0] for d in ulog.data_list)
+
+    def seconds(topic):
+        return (topic.data["timestamp"].astype(np.int64) - int(start)) * 1e-6
+
+    state_time, state = _states(ulog, seconds)
+    speed_time, speeds, volt_time, volts = _rotor_inputs(
+        ulog, seconds, path, motor_order, v_max, pwm
+    )
     return resample(
         rate=rate,
-        state_time=t_rates,
+        state_time=state_time,
         state=state,
         speed_time=speed_time,
         rotor_speed=speeds,

@@ -2,7 +2,8 @@
 
 :class:`Vehicle` (with :class:`Rotor`, :class:`Propeller`, :class:`Motor`,
 :class:`BladeGeometry` and :class:`Aero`), :func:`load_vehicle`, :func:`vehicle_from_dict`,
-:func:`preset_names` and :func:`vehicle_warnings` (values that are possible but implausible).
+:func:`preset_names`, :func:`vehicle_warnings` (values that are possible but implausible),
+:func:`vehicle_toml` and :func:`save_vehicle` (a Vehicle written as a vehicle file).
 Plain numbers in SI units; the physics is in :mod:`rotoropt.physics`, the model built from a
 vehicle in :mod:`rotoropt.model`.
 """
@@ -17,6 +18,8 @@ from ._parts import Propeller as Propeller
 from ._parts import Rotor as Rotor
 from ._parts import Vehicle as Vehicle
 from ._plausibility import vehicle_warnings as vehicle_warnings
+from ._writer import save_vehicle as save_vehicle
+from ._writer import vehicle_toml as vehicle_toml
 
 __all__ = [
     "Aero",
@@ -27,6 +30,8 @@ __all__ = [
     "Vehicle",
     "load_vehicle",
     "preset_names",
+    "save_vehicle",
     "vehicle_from_dict",
+    "vehicle_toml",
     "vehicle_warnings",
 ]

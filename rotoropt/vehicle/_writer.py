@@ -1,5 +1,7 @@
 """Write a :class:`Vehicle` as a vehicle file (docs/vehicle-files.md) that loads back equal.
 
+:func:`vehicle_toml` gives the text, :func:`save_vehicle` writes it (atomically).
+
 Every rotor gets its own ``[[rotors]]`` table with its full propeller and motor, so a
 fit that moved one rotor's coefficients needs no table of shared defaults. Angles are
 written in degrees, as vehicle files give them; numbers with ``repr`` precision, so that
@@ -10,12 +12,13 @@ conversion, 1e-16 relative).
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 
 from rotoropt.vehicle._parts import Vehicle
 
-__all__ = ["vehicle_toml"]
+__all__ = ["save_vehicle", "vehicle_toml"]
 
 
 def _value(value) -> str:
@@ -72,7 +75,19 @@ def _motor(rotor) -> dict:
 
 
 def vehicle_toml(vehicle: Vehicle, *, comment: str = "") -> str:
-    """The vehicle file text of ``vehicle``; ``comment`` lines go at the top as ``#``."""
+    """The vehicle-file text of ``vehicle``, which :func:`load_vehicle` reads back equal.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+    comment : str
+        Lines written at the top as ``#`` comments (e.g. where the values came from).
+
+    Returns
+    -------
+    str
+        TOML text (docs/vehicle-files.md), SI units, angles in degrees.
+    """
     lines = [f"# {line}".rstrip() for line in comment.splitlines()]
     if lines:
         lines.append("")
@@ -100,3 +115,25 @@ def vehicle_toml(vehicle: Vehicle, *, comment: str = "") -> str:
             lines.append(f"[rotors.{name}]")
             lines += [f"{key} = {_value(value)}" for key, value in table.items()]
     return "\n".join(lines) + "\n"
+
+
+def save_vehicle(vehicle: Vehicle, path: str | Path, *, comment: str = "") -> Path:
+    """Write ``vehicle`` as a vehicle file at ``path`` (``.toml``), atomically.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+    path : str or Path
+        Destination; its folder must exist and its suffix be ``.toml``.
+    comment : str
+        Lines written at the top as ``#`` comments.
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
+    from rotoropt._util.output import atomic_write_text, output_file
+
+    text = vehicle_toml(vehicle, comment=comment)
+    return atomic_write_text(output_file(path, what="vehicle file", suffixes=(".toml",)), text)
