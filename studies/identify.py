@@ -165,10 +165,15 @@ physics exists. Every parameter not in `fit` is known and stays fixed.
 * **Weights.** The first pass uses nominal sensor noise levels; each later pass weights
   every signal by the spread of its own residuals, until they agree within a factor 1.5.
 * **Uncertainty.** The Gauss-Newton information `F = sum_k J_k^T (I - P_k) J_k` (the
-  segment starts projected out). The reported standard errors are the segment-robust
-  sandwich `F^-1 B F^-1` (`B` the sum of the segments' outer score products): equal to the
+  segment starts projected out). The reported standard errors are the robust sandwich
+  `F^-1 B F^-1`, `B` the Newey-West covariance of the segments' scores (Bartlett weights
+  over `floor(4 (K/100)^(2/9))` neighbouring segments, 4 for a 60 s log): equal to the
   Gauss-Newton errors for white residuals, wider where unmodelled effects correlate the
-  residuals within a segment. Both are reported (`std_error`, `gauss_newton_std_error`).
+  residuals within and across segments. A prior enters `B` as it enters `F`, so a
+  parameter only its prior sees keeps the prior's standard deviation. Both errors are
+  reported (`std_error`, `gauss_newton_std_error`); parameters left on a bound are named
+  (`at_bound`). The sandwich covers noise and correlation, not bias: an effect the log
+  cannot carry (below) moves the estimate by the same amount in every flight.
 * **Identifiability.** Rank and condition of the sensitivity matrix in relative units
   (`sqrt(F)`), the parameters in each blind direction named, and pairs correlated beyond
   0.95. Scaling mass, kT, kQ, the inertia and the rotor inertia together is an exact blind
@@ -212,13 +217,26 @@ Motor constants need logged voltages (`motors=True`).
 
 **Rotor speeds are interval means** (as ESC telemetry counts commutations over an
 interval). Instantaneous samples of a speed loop's ripple alias: at 100 Hz, sampled speeds
-of a rotoropt flight biased the fitted inertia by 4 %; interval means reproduce the 1 kHz
-flight to 1e-5 rad/s over a segment. The one approximation left is the rotors'
-acceleration (central differences of the means), which reacts on the yaw axis through the
-rotor inertia: the yaw-rate residual is the largest (table below), and a noiseless 6 s fit
-lands within 0.5 % on `I_zz` and 0.3 % on the others. Voltages averaged over an interval
-misstate a motor whose speed loop is faster than the log: fit motor constants from logs
-well above the speed loop's bandwidth.
+of a rotoropt flight biased the fitted inertia by 4 %. A simulator's speeds are states at
+instants, so `log_from_flight` and rotoropt's CSV average them as a continuous signal
+(the integral of their linear interpolant); averaging them as held values instead shifts
+them by half a physics step and left 4 times the roll and pitch rate residual of a
+noiseless fit. Inside each interval the fit takes the speed from the cubic spline through
+the rotors' turns (the integral of the means), a C1 quadratic with the logged mean and a
+continuous acceleration, which reacts on the yaw axis through the rotor inertia.
+
+What interval means cannot carry is the speed's variation inside an interval. Thrust and
+torque go with the square of the speed, and the mean square exceeds the square of the
+mean by the variance. When the controller answers sensor noise at 1 kHz, the rotor speeds
+of rotoropt's flight jitter by 7 % of their value inside each 10 ms interval (measured on
+the study's flight), their mean square 1 % above the square of their mean. The fitted kT
+and the inertia then read high by a few tenths of a percent in every flight alike: a bias,
+which no covariance of the residuals covers (table below). A log of the speed at the
+ESC's frame rate, or of its mean square, would remove it. The yaw-rate residual is the
+largest: the rotors' angular momentum follows their speed at each instant, which the
+interval means also do not hold. Voltages averaged over an interval misstate a motor whose
+speed loop is faster than the log: fit motor constants from logs well above the speed
+loop's bandwidth.
 
 ## Experiment design
 
@@ -236,8 +254,9 @@ rotor-speed approximation, so the fit's robust errors come out 1.5-3 times large
 
 
 TURBULENT = (
-    "The rotors' acceleration taken from interval-mean speeds (see Logs) and turbulence "
-    "inside a segment leave a bias of this size that the robust errors do not fully cover."
+    "The rotor speeds' jitter inside each 10 ms interval, which interval means cannot "
+    "carry (see Logs), biases kT and the inertia upwards by this much in every flight "
+    "alike; the robust errors cover noise and turbulence, not this bias."
 )
 CALM = (
     "The rotors' speeds reduced to interval means (see Logs) leave a bias of this size; "

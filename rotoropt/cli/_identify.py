@@ -86,7 +86,7 @@ def _identify(args) -> int:
 
 
 def _print(result, out, plot) -> None:
-    print(f"{result.log_source}: {result.time.size} samples, ipopt {result.message}")
+    print(f"{result.log_source}: {result.time.size} samples, Levenberg-Marquardt {result.message}")
     print(f"  {'parameter':16s} {'value':>12s} {'95 % interval':>12s} {'start':>12s}")
     for j, name in enumerate(result.names):
         half = 1.959963984540054 * result.std_error[j]
@@ -95,6 +95,8 @@ def _print(result, out, plot) -> None:
             f"{result.nominal[j]:12.5g}"
         )
     print(f"  identifiability: {result.identifiability.summary()}")
+    if result.at_bound:
+        print(f"  on a bound (set by it, not by the data): {', '.join(result.at_bound)}")
     rms = ", ".join(f"{k} {v:.3g}" for k, v in result.rms.items())
     print(f"  residual RMS (SI): {rms}")
     if result.vehicle_problem:

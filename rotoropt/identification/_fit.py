@@ -32,7 +32,7 @@ from rotoropt.physics._rigid_body import N_BODY_STATES
 from ._shooting import Shooting
 from ._unknowns import Unknowns
 
-__all__ = ["Fit", "information", "initial_nodes", "solve"]
+__all__ = ["Fit", "information", "initial_nodes", "score_covariance", "solve"]
 
 #: Stop when a step lowers the cost (half the weighted chi-square) by less than this: a
 #: cost change of 1e-3 moves the estimate by ~0.05 of its standard error, far below
@@ -99,25 +99,45 @@ def propagate(shooting: Shooting, nodes: np.ndarray, z: np.ndarray, *, sensitivi
 
 def _blocks(shooting: Shooting, weights, residual, ds, dz):
     """Per segment ``G_xx (K,nx,nx), G_xz (K,nx,m), G_zz (m,m) summed, g_x (K,nx), g_z``."""
-    segment = np.arange(shooting.time.size) // shooting.samples
-    K = shooting.starts.size
-    jx = weights[:, :, None] * ds
-    jz = weights[:, :, None] * dz
-    r = weights * residual
-    gxx = np.zeros((K, *ds.shape[1:]))
-    gxz = np.zeros((K, ds.shape[1], dz.shape[2]))
-    gx = np.zeros((K, ds.shape[1]))
-    np.add.at(gxx, segment, np.einsum("nia,nib->nab", jx, jx))
-    np.add.at(gxz, segment, np.einsum("nia,nib->nab", jx, jz))
-    np.add.at(gx, segment, np.einsum("nia,ni->na", jx, r))
-    gzz = np.einsum("nia,nib->ab", jz, jz)
-    gz = np.zeros((K, dz.shape[2]))
-    np.add.at(gz, segment, np.einsum("nia,ni->na", jz, r))
-    return gxx, gxz, gzz, gx, gz
+    K, M = shooting.starts.size, shooting.samples
+    N, ny, nx = ds.shape
+    m = dz.shape[2]
+    pad = K * M - N  # the last segment may be short: zero-weight rows fill it
+
+    def stacked(a, width):
+        # (N, ny, width) weighted, as (K, M * ny, width): one batched product per block.
+        a = weights[:, :, None] * a
+        a = np.concatenate([a, np.zeros((pad, ny, width))]) if pad else a
+        return a.reshape(K, M * ny, width)
+
+    jx, jz = stacked(ds, nx), stacked(dz, m)
+    r = (weights * residual).ravel()
+    r = np.concatenate([r, np.zeros(pad * ny)]).reshape(K, M * ny, 1)
+    jxt = jx.transpose(0, 2, 1)
+    gxx, gxz, gx = jxt @ jx, jxt @ jz, (jxt @ r)[:, :, 0]
+    gz = (jz.transpose(0, 2, 1) @ r)[:, :, 0]
+    flat = jz.reshape(-1, m)
+    return gxx, gxz, flat.T @ flat, gx, gz
 
 
 def _cost(weights, residual, z, prior_z, prior_w) -> float:
     return 0.5 * float(np.sum((weights * residual) ** 2) + np.sum((prior_w * (z - prior_z)) ** 2))
+
+
+def _step(blocks, damping, z, lo, hi):
+    """The Levenberg-Marquardt step ``(new z, node steps (K, nx))`` for one damping."""
+    gxx, gxz, gzz, gx, gz = blocks
+    nx, m = gxx.shape[1], z.size
+    # Marquardt's scaling: damp each unknown by its own curvature (plus a floor for node
+    # entries the data do not see, e.g. an unlogged position).
+    dxx = np.einsum("kii->ki", gxx)
+    hxx = gxx + damping * np.einsum("ki,ij->kij", dxx + 1e-12 * dxx.max(), np.eye(nx))
+    solve_x = np.linalg.solve(hxx, np.concatenate([gxz, gx[:, :, None]], axis=2))
+    hzz = gzz + damping * np.diag(np.diag(gzz) + 1e-12 * np.diag(gzz).max())
+    hzz = hzz - np.einsum("kia,kib->ab", gxz, solve_x[:, :, :m])
+    rhs = gz - np.einsum("kia,ki->a", gxz, solve_x[:, :, m])
+    new_z = np.clip(z + np.linalg.solve(hzz, rhs), lo, hi)
+    return new_z, solve_x[:, :, m] - np.einsum("kia,a->ki", solve_x[:, :, :m], new_z - z)
 
 
 def solve(
@@ -138,11 +158,9 @@ def solve(
     z = theta / scale
     lo, hi = lower / scale, upper / scale
     weights = shooting.mask / sigma[None, :]
-    prior_w = np.where(
-        np.isfinite(prior_std), scale / np.where(np.isfinite(prior_std), prior_std, 1), 0.0
-    )
+    finite = np.isfinite(prior_std)
+    prior_w = np.where(finite, scale / np.where(finite, prior_std, 1), 0.0)
     prior_z = prior_mean / scale
-    nx, m = nodes.shape[1], z.size
     damping, message, success = 1e-5, "iteration limit", False
     states, ds, dz = propagate(shooting, nodes, z)
     cost = _cost(weights, shooting.data - states, z, prior_z, prior_w)
@@ -150,46 +168,25 @@ def solve(
     while iteration < max_iter:
         iteration += 1
         gxx, gxz, gzz, gx, gz = _blocks(shooting, weights, shooting.data - states, ds, dz)
-        gzz = gzz + np.diag(prior_w**2)
-        gz = gz.sum(axis=0) - prior_w**2 * (z - prior_z)
-        improved = False
+        blocks = (gxx, gxz, gzz + np.diag(prior_w**2), gx, gz.sum(0) - prior_w**2 * (z - prior_z))
         while damping < 1e12:
-            # Marquardt's scaling: damp each unknown by its own curvature (plus a floor for
-            # node entries the data do not see, e.g. an unlogged position).
-            dxx = np.einsum("kii->ki", gxx)
-            hxx = gxx + damping * np.einsum("ki,ij->kij", dxx + 1e-12 * dxx.max(), np.eye(nx))
-            solve_x = np.linalg.solve(hxx, np.concatenate([gxz, gx[:, :, None]], axis=2))
-            hzz = gzz + damping * np.diag(np.diag(gzz) + 1e-12 * np.diag(gzz).max())
-            hzz = hzz - np.einsum("kia,kib->ab", gxz, solve_x[:, :, :m])
-            rhs = gz - np.einsum("kia,ki->a", gxz, solve_x[:, :, m])
-            step_z = np.linalg.solve(hzz, rhs)
-            new_z = np.clip(z + step_z, lo, hi)
-            step_s = solve_x[:, :, m] - np.einsum("kia,a->ki", solve_x[:, :, :m], new_z - z)
-            new_nodes = nodes + step_s
-            trial, *_ = propagate(shooting, new_nodes, new_z, sensitivities=False)
+            new_z, step_s = _step(blocks, damping, z, lo, hi)
+            trial, *_ = propagate(shooting, nodes + step_s, new_z, sensitivities=False)
             new_cost = _cost(weights, shooting.data - trial, new_z, prior_z, prior_w)
             if np.isfinite(new_cost) and new_cost <= cost:
-                improved = True
                 break
             damping *= 4.0
-        if not improved:
+        else:
             message, success = "no step lowers the cost (converged to rounding)", True
             break
         decrease = cost - new_cost
-        z, nodes, cost = new_z, new_nodes, new_cost
+        z, nodes, cost = new_z, nodes + step_s, new_cost
         damping = max(damping / 3.0, 1e-9)
         states, ds, dz = propagate(shooting, nodes, z)
         if decrease < COST_TOLERANCE:
             message, success = "converged (cost decrease < 1e-3 of one chi-square unit)", True
             break
-    return Fit(
-        theta=z * scale,
-        nodes=nodes,
-        states=states,
-        success=success,
-        message=message,
-        iterations=iteration,
-    )
+    return Fit(z * scale, nodes, states, success, message, iteration)
 
 
 def information(
@@ -199,13 +196,13 @@ def information(
     theta: np.ndarray,
     sigma: np.ndarray,
     prior_std: np.ndarray,
-) -> np.ndarray:
+) -> tuple[np.ndarray, np.ndarray]:
     """The Fisher information (m, m) about ``z = theta / scale`` (nodes eliminated), and
-    the (m, m) sum over segments of the outer products of their reduced scores.
+    each segment's reduced score (K, m), in time order.
 
-    The second is the "meat" of the sandwich covariance ``F^-1 B F^-1``, which holds when
-    residuals are correlated within a segment (turbulence the model cannot see) as long as
-    segments are nearly independent; for white residuals it equals ``F`` on average.
+    The scores make the "meat" of the sandwich covariance ``F^-1 B F^-1``
+    (:func:`score_covariance`), which holds when residuals are correlated (turbulence the
+    model cannot see); for white residuals ``B`` equals ``F`` on average.
     """
     z = theta / unknowns.scale
     states, ds, dz = propagate(shooting, nodes, z)
@@ -216,4 +213,20 @@ def information(
     scores = gz - np.einsum("kia,ki->ka", gxz, np.einsum("kij,kj->ki", inverse, gx))
     has_prior = np.isfinite(prior_std)
     fisher[has_prior, has_prior] += (unknowns.scale[has_prior] / prior_std[has_prior]) ** 2
-    return 0.5 * (fisher + fisher.T), scores.T @ scores
+    return 0.5 * (fisher + fisher.T), scores
+
+
+def score_covariance(scores: np.ndarray, lags: int) -> np.ndarray:
+    """Newey-West estimate (m, m) of the covariance of the summed segment scores (K, m).
+
+    Each segment's score is a sum over its own samples, so the sum of their outer products
+    (``lags = 0``) is right when segments are independent. Turbulence and the
+    controller's answer to it correlate neighbouring segments too; the Bartlett-weighted
+    cross products up to ``lags`` segments apart add that, and the weights keep the
+    estimate positive semi-definite (Newey & West 1987).
+    """
+    meat = scores.T @ scores
+    for lag in range(1, lags + 1):
+        cross = scores[lag:].T @ scores[:-lag]
+        meat += (1.0 - lag / (lags + 1.0)) * (cross + cross.T)
+    return meat

@@ -12,7 +12,7 @@ from rotoropt.model._model import Model
 from rotoropt.model._resolve import as_vehicle
 
 from ._apply import check_fittable, vehicle_with
-from ._fit import information, initial_nodes, solve
+from ._fit import information, initial_nodes, score_covariance, solve
 from ._log import FlightLog
 from ._result import IdentificationResult, identifiability
 from ._shooting import Shooting, shooting
@@ -201,13 +201,29 @@ def identify(
         continuity=continuity,
         compiled=compiled,
     )
+    limits = _limits(fitted, priors, bounds)
+    sigma = _sigma0(model, shots, sigma)
+    result, sigma, passes, iterations = _weighted_fit(model, shots, fitted, limits, sigma, max_iter)
+    fisher, scores = information(
+        shots, fitted, result.nodes, result.theta, sigma, limits["prior_std"]
+    )
+    return _result(
+        model, log, fitted, shots, result, (fisher, scores, limits), sigma, passes, iterations
+    )
+
+
+def _limits(fitted: Unknowns, priors: dict | None, bounds: dict | None) -> dict:
+    """Checked priors (mean, std: inf without a prior) and bounds, arrays in ``fitted``'s
+    order."""
     names = fitted.names
     priors = _named(priors, names, "priors")
     bounds = _named(bounds, names, "bounds")
     prior_mean = np.array([priors.get(n, (0.0, np.inf))[0] for n in names], dtype=float)
     prior_std = np.array([priors.get(n, (0.0, np.inf))[1] for n in names], dtype=float)
-    if np.any(prior_std <= 0):
-        raise ValueError(f"priors = {priors!r}: standard deviations must be positive")
+    if np.any(prior_std <= 0) or not np.all(np.isfinite(prior_mean)):
+        raise ValueError(
+            f"priors = {priors!r}: each must be (mean, std) with a finite mean and std > 0"
+        )
     lower = np.array([bounds.get(n, (fitted.lower[j], 0))[0] for j, n in enumerate(names)])
     upper = np.array([bounds.get(n, (0, fitted.upper[j]))[1] for j, n in enumerate(names)])
     if np.any(lower >= upper) or np.any((fitted.nominal < lower) | (fitted.nominal > upper)):
@@ -215,55 +231,75 @@ def identify(
             f"bounds = {bounds!r}: each must be (lower, upper) with lower < upper around the "
             f"starting values {dict(zip(names, fitted.nominal.tolist(), strict=True))}"
         )
-    sigma = _sigma0(model, shots, sigma)
-    floor = 1e-9 * sigma  # a noiseless synthetic log must not give an infinite weight
+    return {"prior_mean": prior_mean, "prior_std": prior_std, "lower": lower, "upper": upper}
+
+
+def _weighted_fit(model, shots, fitted, limits, sigma, max_iter):
+    """Levenberg-Marquardt passes, each signal reweighted by its residual spread, until
+    the weights settle; returns the last fit, the weights, passes and iterations."""
     from rotoropt.analysis._allocation import hover_rotor_speeds
 
+    floor = 1e-9 * sigma  # a noiseless synthetic log must not give an infinite weight
     fallback = np.zeros(shots.data.shape[1])
     if shots.motors:
         fallback[12:-3] = hover_rotor_speeds(model)
     start = (fitted.nominal, initial_nodes(shots, fitted.nominal / fitted.scale, fallback))
+    measured = shots.mask.sum(axis=0) > 0
     passes, iterations = 0, 0
     while True:
-        result = solve(
-            shots,
-            fitted,
-            sigma,
-            prior_mean=prior_mean,
-            prior_std=prior_std,
-            lower=lower,
-            upper=upper,
-            start=start,
-            max_iter=max_iter,
-        )
+        result = solve(shots, fitted, sigma, **limits, start=start, max_iter=max_iter)
         passes += 1
         iterations += result.iterations
-        measured = shots.mask.sum(axis=0) > 0
         spread = _residual_sigma(shots, result.states, floor)
         ratio = spread[measured] / sigma[measured]
         sigma = np.where(measured, spread, sigma)
         start = (result.theta, result.nodes)
         if np.all(np.abs(np.log(ratio)) < np.log(_WEIGHT_RATIO)) or passes >= _MAX_PASSES:
-            break
-    fisher, meat = information(shots, fitted, result.nodes, result.theta, sigma, prior_std)
-    return _result(model, log, fitted, shots, result, (fisher, meat), sigma, passes, iterations)
+            return result, sigma, passes, iterations
+
+
+def score_lags(segments: int) -> int:
+    """Segments apart whose scores are still correlated in the Newey-West covariance:
+    Newey and West's (1994) rule ``floor(4 (K / 100)^(2/9))`` for ``K`` segments (4 for
+    the 240 segments of a 60 s log: 1 s of 0.25 s segments)."""
+    return int(math.floor(4.0 * (segments / 100.0) ** (2.0 / 9.0)))
+
+
+def _covariance(fisher, scores, prior_std, scale):
+    """Gauss-Newton standard errors, robust standard errors and the robust covariance
+    (m, m) of ``z``; inf where the data do not see a direction."""
+    eigenvalues, vectors = np.linalg.eigh(fisher)
+    keep = eigenvalues > 1e-14 * max(eigenvalues.max(), 1e-300)
+    inverse = (vectors[:, keep] / eigenvalues[keep]) @ vectors[:, keep].T
+    gauss_newton = np.sqrt(np.clip(np.diag(inverse), 0, None)) * scale
+    # The sandwich F^-1 B F^-1: the Gauss-Newton covariance where the residuals are
+    # white, wider where turbulence or model error correlates them. A prior is one more
+    # independent observation: its information enters B as it enters F, so a parameter
+    # only the prior sees keeps the prior's own standard deviation.
+    meat = score_covariance(scores, score_lags(scores.shape[0]))
+    has_prior = np.isfinite(prior_std)
+    meat[has_prior, has_prior] += (scale[has_prior] / prior_std[has_prior]) ** 2
+    cov_z = inverse @ meat @ inverse
+    std_z = np.sqrt(np.clip(np.diag(cov_z), 0, None))
+    blind = vectors[:, ~keep]
+    if blind.size:
+        std_z = np.where(np.any(np.abs(blind) > 1e-6, axis=1), np.inf, std_z)
+    return gauss_newton, std_z, cov_z
+
+
+def _at_bound(names, z, limits, scale) -> tuple[str, ...]:
+    """The parameters the fit left on a bound (to 1e-9 of the value's scale)."""
+    lower, upper = limits["lower"] / scale, limits["upper"] / scale
+    hit = (np.abs(z - lower) <= 1e-9 * np.maximum(1.0, np.abs(z))) | (
+        np.abs(z - upper) <= 1e-9 * np.maximum(1.0, np.abs(z))
+    )
+    return tuple(n for n, h in zip(names, hit, strict=True) if h)
 
 
 def _result(model, log, fitted, shots, fit, information, sigma, passes, iterations):
     names = fitted.names
-    fisher, meat = information
-    eigenvalues, vectors = np.linalg.eigh(fisher)
-    keep = eigenvalues > 1e-14 * max(eigenvalues.max(), 1e-300)
-    inverse = (vectors[:, keep] / eigenvalues[keep]) @ vectors[:, keep].T
-    gauss_newton = np.sqrt(np.clip(np.diag(inverse), 0, None)) * fitted.scale
-    # The segment-robust sandwich: the Gauss-Newton covariance where the residuals are
-    # white, wider where turbulence or model error correlates them within segments.
-    cov_z = inverse @ meat @ inverse
-    std_z = np.sqrt(np.clip(np.diag(cov_z), 0, None))
-    # A direction the data do not see has no finite variance.
-    blind = vectors[:, ~keep]
-    if blind.size:
-        std_z = np.where(np.any(np.abs(blind) > 1e-6, axis=1), np.inf, std_z)
+    fisher, scores, limits = information
+    gauss_newton, std_z, cov_z = _covariance(fisher, scores, limits["prior_std"], fitted.scale)
     with np.errstate(invalid="ignore", divide="ignore"):
         correlation = cov_z / np.outer(std_z, std_z)
     correlation = np.where(np.isfinite(correlation), correlation, 0.0)
@@ -303,4 +339,5 @@ def _result(model, log, fitted, shots, fit, information, sigma, passes, iteratio
         log_source=log.source,
         segment_samples=shots.samples,
         gauss_newton_std_error=gauss_newton,
+        at_bound=_at_bound(names, fit.theta / fitted.scale, limits, fitted.scale),
     )

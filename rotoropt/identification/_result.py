@@ -102,11 +102,15 @@ class IdentificationResult:
     message: str = ""
     iterations: int = 0
     passes: int = 1
-    """ipopt solves (the weights are re-estimated from the residuals between passes)."""
+    """Levenberg-Marquardt solves (the weights are re-estimated from the residuals between
+    passes)."""
     log_source: str = ""
     segment_samples: int = 0
     gauss_newton_std_error: np.ndarray = field(default_factory=lambda: np.zeros(0))
     """(m,) the plain Gauss-Newton standard errors ``sqrt(diag(F^-1))``, for comparison."""
+    at_bound: tuple[str, ...] = ()
+    """The fitted parameters that ended on a bound (their intervals then mean little: the
+    data pull them beyond it, so the bound, not the data, sets the value)."""
 
     def interval(self, level: float = 0.95) -> np.ndarray:
         """(m, 2) normal-approximation confidence intervals; 95 % by default."""
@@ -160,6 +164,7 @@ class IdentificationResult:
             "passes": self.passes,
             "samples": int(self.time.size),
             "vehicle_problem": self.vehicle_problem,
+            "at_bound": list(self.at_bound),
         }
 
     def _comment(self) -> str:
@@ -173,6 +178,8 @@ class IdentificationResult:
                 f"(was {self.nominal[j]:.6g})"
             )
         lines.append(f"Identifiability: {self.identifiability.summary()}")
+        if self.at_bound:
+            lines.append(f"On a bound (set by it, not by the data): {', '.join(self.at_bound)}")
         lines.append("Every other value is the starting vehicle's.")
         return "\n".join(lines)
 

@@ -12,6 +12,7 @@ derivative is the model's, and CasADi gives the exact ones.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import casadi as ca
@@ -158,6 +159,15 @@ def _compiled(function: ca.Function, compiled: bool | None) -> ca.Function:
     return function if built is None else built
 
 
+def _mapped(function: ca.Function, count: int) -> ca.Function:
+    """``function`` over ``count`` segments, on every core: the segments are independent,
+    and their step Jacobians are nine tenths of a fit's time."""
+    threads = min(os.cpu_count() or 1, count)
+    if threads < 2:
+        return function.map(count)
+    return function.map(count, "thread", threads)
+
+
 def shooting(
     model: Model,
     log: FlightLog,
@@ -201,8 +211,8 @@ def shooting(
         step_jacobian=jacobian,
         # Bound numpy buffers: converting the (15, 15 K) Jacobians to and from DM element
         # by element took a fifth of a 60 s fit.
-        batch_step=BoundFunction(_compiled(step, compiled).map(count)),
-        batch_jacobian=BoundFunction(_compiled(jacobian, compiled).map(count)),
+        batch_step=BoundFunction(_mapped(_compiled(step, compiled), count)),
+        batch_jacobian=BoundFunction(_mapped(_compiled(jacobian, compiled), count)),
         inputs=np.ascontiguousarray(inputs),
         data=np.where(mask > 0, signals, 0.0),
         mask=mask,

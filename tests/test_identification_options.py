@@ -1,0 +1,99 @@
+"""rotoropt.identification: bounds, priors, drag and motor fits, and what the report names.
+
+Every log is a short stretch of a noiseless flight of the shipped preset, so a fit that
+recovers a value recovers it to the accuracy of the 100 Hz model (interval-mean rotor
+speeds), and a parameter the flight cannot show must be named as such.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import rotoropt as ro
+from rotoropt.identification import identify, log_from_flight
+from rotoropt.identification._excitation import excitation
+
+VEHICLE = "hummingbird"
+
+
+@pytest.fixture(scope="module")
+def vehicle():
+    return ro.load_vehicle(VEHICLE)
+
+
+@pytest.fixture(scope="module")
+def excited():
+    """3 s of the preset along a multisine excitation (no disturbances), at 100 Hz."""
+    reference = excitation(VEHICLE, duration=4.0, band=(0.5, 2.5), fade=0.8)
+    return log_from_flight(ro.fly(VEHICLE, reference, duration=4.0), rate=100.0).window(0.5, 3.5)
+
+
+@pytest.fixture(scope="module")
+def hover():
+    """1 s of still hover: no rate, no moment, so the inertia leaves no trace in it."""
+    flight = ro.fly(VEHICLE, ro.references.hold((0.0, 0.0, -2.0)), duration=1.0)
+    return log_from_flight(flight, rate=100.0)
+
+
+def test_an_active_bound_holds_the_value_and_is_reported(excited, vehicle):
+    # The true kT lies above the upper bound: the fit must stop on the bound and say so
+    # (its interval is then the bound's, not the data's).
+    k_thrust = vehicle.rotors[0].propeller.k_thrust
+    bounds = {"k_thrust": (0.5 * k_thrust, 0.98 * k_thrust)}
+    start = _scaled_k_thrust(vehicle, 0.95)
+    result = identify(start, excited, fit=("k_thrust",), bounds=bounds)
+    assert result.value[0] == pytest.approx(0.98 * k_thrust, rel=1e-12)
+    assert result.at_bound == ("k_thrust",)
+    assert result.to_dict()["at_bound"] == ["k_thrust"]
+    # An inactive bound is not reported: the same fit with room recovers kT (0.3 %: the
+    # 100 Hz model's error, see test_identification.py) and names no bound.
+    free = identify(start, excited, fit=("k_thrust",), bounds={"k_thrust": (0.0, 2 * k_thrust)})
+    assert free.value[0] == pytest.approx(k_thrust, rel=3e-3)
+    assert free.at_bound == ()
+
+
+def _scaled_k_thrust(vehicle, factor):
+    rotors = tuple(
+        dataclasses.replace(
+            r, propeller=dataclasses.replace(r.propeller, k_thrust=factor * r.propeller.k_thrust)
+        )
+        for r in vehicle.rotors
+    )
+    return vehicle.replace(rotors=rotors)
+
+
+def test_a_prior_sets_what_the_data_cannot_see(hover, vehicle):
+    # In still hover the moments are zero, so the inertia has no sensitivity at all. The
+    # report must name the inertia, with infinite errors; with priors, each inertia
+    # value is its prior's mean and its standard error the prior's (the data add
+    # nothing), while kT, which hover does show, is recovered.
+    k_thrust = vehicle.rotors[0].propeller.k_thrust
+    bare = identify(vehicle, hover, fit=("k_thrust", "inertia"), max_iter=3)
+    assert bare.identifiability.rank == 1
+    blind = {name for group in bare.identifiability.unidentifiable for name in group}
+    assert blind == {"I_xx", "I_yy", "I_zz"}
+    assert np.all(np.isinf(bare.std_error[1:])) and np.isfinite(bare.std_error[0])
+    inertia = np.diag(vehicle.inertia_matrix)
+    mean = np.array([1.1, 0.9, 1.0]) * inertia
+    std = np.array([0.2, 0.1, 0.3]) * inertia
+    priors = {n: (m, s) for n, m, s in zip(("I_xx", "I_yy", "I_zz"), mean, std, strict=True)}
+    result = identify(vehicle, hover, fit=("k_thrust", "inertia"), priors=priors)
+    # 1e-6: the hover's rates are zero to rounding, so the data's pull is ~1e-12.
+    np.testing.assert_allclose(result.value[1:], mean, rtol=1e-6)
+    np.testing.assert_allclose(result.std_error[1:], std, rtol=1e-6)
+    assert result.value[0] == pytest.approx(k_thrust, rel=1e-3)
+    assert result.identifiability.rank == 4 and not result.identifiability.unidentifiable
+
+
+def test_rotor_drag_is_recovered(excited, vehicle):
+    # rotor_drag is seen through the airspeed of every rotor, which the excitation
+    # varies within each segment. Start 30 % off; 1 %: the model's 100 Hz error
+    # (test_identification.py) is 0.3 % on kT, which rotor drag shares a force with.
+    true = vehicle.aero.rotor_drag
+    start = vehicle.replace(aero=dataclasses.replace(vehicle.aero, rotor_drag=1.3 * true))
+    result = identify(start, excited, fit=("rotor_drag",))
+    assert result.value[0] == pytest.approx(true, rel=1e-2)
+    assert abs(result.value[0] - true) < 3 * result.std_error[0] + 1e-3 * true
