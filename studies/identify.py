@@ -229,14 +229,24 @@ What interval means cannot carry is the speed's variation inside an interval. Th
 torque go with the square of the speed, and the mean square exceeds the square of the
 mean by the variance. When the controller answers sensor noise at 1 kHz, the rotor speeds
 of rotoropt's flight jitter by 7 % of their value inside each 10 ms interval (measured on
-the study's flight), their mean square 1 % above the square of their mean. The fitted kT
-and the inertia then read high by a few tenths of a percent in every flight alike: a bias,
-which no covariance of the residuals covers (table below). A log of the speed at the
-ESC's frame rate, or of its mean square, would remove it. The yaw-rate residual is the
-largest: the rotors' angular momentum follows their speed at each instant, which the
-interval means also do not hold. Voltages averaged over an interval misstate a motor whose
-speed loop is faster than the log: fit motor constants from logs well above the speed
-loop's bandwidth.
+a 10 s excitation flight with the study's noise), their mean square 1 % above the square
+of their mean. The yaw-rate residual is the largest: the rotors' angular momentum follows
+their speed at each instant, which the interval means do not hold either. Voltages
+averaged over an interval misstate a motor whose speed loop is faster than the log: fit
+motor constants from logs well above the speed loop's bandwidth.
+
+**Turbulence biases the fit (open).** In the study's flight below, the estimates of kT and
+the inertia land above the truth by a few tenths of a percent for every seed tried (seeds
+3-8: I_xx +0.25 to +0.62 %, outside its interval each time; I_zz outside for 4 of the 6,
+kT for 4, I_yy for 2, kQ for 1; every error below 1.5 % and every interval below 2 %).
+That is a bias, not scatter: widening the sandwich over more neighbouring segments
+(Newey-West, 0 to 16 lags) changes the intervals by less than 15 %. Its cause is not yet
+established. The rotor-speed jitter above is one candidate, but the same turbulent flight
+with a noise-free controller is biased more (20 s: kT +1.7 %, I_xx +1.8 %, I_zz +3.3 %,
+with white residuals), which points at the per-segment constant wind, through which the
+fit trades the unmeasured gusts against the parameters. Until that is resolved the
+intervals in turbulence are not a guarantee; in calm air (the rotorpy log below) they
+cover.
 
 ## Experiment design
 
@@ -254,9 +264,8 @@ rotor-speed approximation, so the fit's robust errors come out 1.5-3 times large
 
 
 TURBULENT = (
-    "The rotor speeds' jitter inside each 10 ms interval, which interval means cannot "
-    "carry (see Logs), biases kT and the inertia upwards by this much in every flight "
-    "alike; the robust errors cover noise and turbulence, not this bias."
+    "Turbulence biases the estimates by this much (see Logs: the cause is open); the "
+    "robust errors cover noise and correlated residuals, not a bias."
 )
 CALM = (
     "The rotors' speeds reduced to interval means (see Logs) leave a bias of this size; "

@@ -97,3 +97,43 @@ def test_rotor_drag_is_recovered(excited, vehicle):
     result = identify(start, excited, fit=("rotor_drag",))
     assert result.value[0] == pytest.approx(true, rel=1e-2)
     assert abs(result.value[0] - true) < 3 * result.std_error[0] + 1e-3 * true
+
+
+def _scaled_motor(vehicle, **factors):
+    rotors = tuple(
+        dataclasses.replace(
+            r,
+            motor=dataclasses.replace(
+                r.motor, **{k: f * getattr(r.motor, k) for k, f in factors.items()}
+            ),
+        )
+        for r in vehicle.rotors
+    )
+    return vehicle.replace(rotors=rotors)
+
+
+def test_motor_constants_and_rotor_inertia_are_recovered(excited, vehicle):
+    # Driven by the logged voltages, the rotor speeds become states: J dOmega/dt =
+    # k_e (v - k_e Omega) / R - Q(Omega) shows k_e / R, k_e^2 / R and, through the
+    # known Q, the rotor inertia J. From 10-20 % off, within 2 %: the voltages are
+    # interval means of the 1 kHz commands, which the motor's 12 ms lag filters but does
+    # not undo (docs/identification.md), the model's largest error here.
+    motor = vehicle.rotors[0].motor
+    start = _scaled_motor(vehicle, k_e=1.1, resistance=0.85, rotor_inertia=1.2)
+    fit = ("k_e", "resistance", "rotor_inertia")
+    result = identify(start, excited, fit=fit, motors=True)
+    true = [motor.k_e, motor.resistance, motor.rotor_inertia]
+    np.testing.assert_allclose(result.value, true, rtol=2e-2)
+    assert result.identifiability.rank == 3
+
+
+def test_the_report_names_motor_constants_the_data_cannot_separate(excited, vehicle):
+    # With k_tau = k_e (an ideal BLDC), the motor shows only k_e / R and k_e^2 / R + k_df:
+    # two numbers for three constants, a blind direction for any flight. The report must
+    # find rank 2 and name the three (the fit is cut short: the report is under test).
+    result = identify(vehicle, excited, fit=("k_e", "resistance", "k_df"), motors=True, max_iter=2)
+    report = result.identifiability
+    assert report.rank == 2
+    assert len(report.unidentifiable) == 1
+    assert set(report.unidentifiable[0]) >= {"k_e", "resistance"}
+    assert not np.isfinite(result.std_error).all()

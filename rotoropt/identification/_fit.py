@@ -18,7 +18,9 @@ which absorbs the wind's slow drift. ``continuity=True`` makes the whole log one
 The statistics linearise at the optimum: the information about ``z`` is
 ``F = sum_k (G_zz - G_xz^T G_xx^+ G_xz)`` (the nodes projected out, a Schur complement)
 plus the priors; ``F^-1`` is the Gauss-Newton covariance, with each signal's ``sigma``
-its own residual spread.
+its own residual spread. The reported covariance is the sandwich ``F^-1 B F^-1`` with
+``B`` the Newey-West covariance of the segments' reduced scores (:func:`score_covariance`)
+plus the priors' information.
 """
 
 from __future__ import annotations

@@ -268,9 +268,13 @@ def score_lags(segments: int) -> int:
 def _covariance(fisher, scores, prior_std, scale):
     """Gauss-Newton standard errors, robust standard errors and the robust covariance
     (m, m) of ``z``; inf where the data do not see a direction."""
-    eigenvalues, vectors = np.linalg.eigh(fisher)
+    # Jacobi scaling first: a noiseless log weights its signals by 1e9 (the floor), and
+    # a direction only a prior informs must not look blind next to them.
+    d = np.sqrt(np.clip(np.diag(fisher), 0, None))
+    d = np.maximum(d, 1e-7 * max(d.max(), 1e-300))
+    eigenvalues, vectors = np.linalg.eigh(fisher / np.outer(d, d))
     keep = eigenvalues > 1e-14 * max(eigenvalues.max(), 1e-300)
-    inverse = (vectors[:, keep] / eigenvalues[keep]) @ vectors[:, keep].T
+    inverse = (vectors[:, keep] / eigenvalues[keep]) @ vectors[:, keep].T / np.outer(d, d)
     gauss_newton = np.sqrt(np.clip(np.diag(inverse), 0, None)) * scale
     # The sandwich F^-1 B F^-1: the Gauss-Newton covariance where the residuals are
     # white, wider where turbulence or model error correlates them. A prior is one more

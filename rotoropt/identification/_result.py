@@ -80,9 +80,12 @@ class IdentificationResult:
     """(m,) the starting (file) values."""
     std_error: np.ndarray
     """(m,) standard errors, SI units (inf where the data cannot see a parameter), from the
-    segment-robust sandwich ``F^-1 B F^-1`` of the Gauss-Newton information ``F`` (see
+    robust sandwich ``F^-1 B F^-1`` of the Gauss-Newton information ``F``, ``B`` the
+    Newey-West covariance of the segments' scores plus the priors' information (see
     :mod:`rotoropt.identification._fit`): equal to the plain Gauss-Newton errors for white
-    residuals, wider where unmodelled turbulence correlates them."""
+    residuals, wider where unmodelled turbulence correlates them. A parameter only its
+    prior informs keeps the prior's standard deviation. Noise and correlation, not bias:
+    see docs/identification.md for what a 100 Hz log cannot carry."""
     correlation: np.ndarray
     """(m, m) correlation matrix of the estimates."""
     identifiability: Identifiability
