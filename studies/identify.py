@@ -196,6 +196,7 @@ Motor constants need logged voltages (`motors=True`).
   ```toml
   csv = "flight.csv"        # relative to this file
   rotors = 4
+  speeds = "held"           # rotor speeds held over intervals (ESC telemetry) or "instants"
   [columns]                 # rotoropt signal = CSV column; unmapped signals are missing
   time = "t_ms"
   x = "north"  # ... y, z, u, v, w, phi, theta, psi, p, q, r, Omega_1.., v_1..

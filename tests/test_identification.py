@@ -159,7 +159,8 @@ def test_csv_and_mapped_csv_read_the_same_log(flight, tmp_path):
     np.savetxt(tmp_path / "other.csv", data, delimiter=",", comments="",
                header=",".join(f"col_{n}" for n in names))  # fmt: skip
     mapping = "\n".join(
-        ['csv = "other.csv"', "rotors = 4", "[columns]"]
+        # rotoropt's speeds are the simulator's states at instants, as read_csv takes them.
+        ['csv = "other.csv"', "rotors = 4", 'speeds = "instants"', "[columns]"]
         + [f'{n} = "col_{n}"' for n in names]
         + ["[units]", 'time = "ms"', 'attitude = "deg"', 'Omega = "rpm"']
     )

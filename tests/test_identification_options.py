@@ -85,7 +85,9 @@ def test_a_prior_sets_what_the_data_cannot_see(hover, vehicle):
     np.testing.assert_allclose(result.value[1:], mean, rtol=1e-6)
     np.testing.assert_allclose(result.std_error[1:], std, rtol=1e-6)
     assert result.value[0] == pytest.approx(k_thrust, rel=1e-3)
-    assert result.identifiability.rank == 4 and not result.identifiability.unidentifiable
+    # The report is about the data: it still names the inertia the prior alone sets.
+    assert result.identifiability.rank == 1
+    assert {n for g in result.identifiability.unidentifiable for n in g} == blind
 
 
 def test_rotor_drag_is_recovered(excited, vehicle):

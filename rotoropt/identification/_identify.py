@@ -308,7 +308,12 @@ def _result(model, log, fitted, shots, fit, information, sigma, passes, iteratio
         correlation = cov_z / np.outer(std_z, std_z)
     correlation = np.where(np.isfinite(correlation), correlation, 0.0)
     np.fill_diagonal(correlation, 1.0)
-    report = identifiability(names, fisher, correlation)
+    # The report is about the data: a parameter only its prior informs is still named.
+    prior_std = limits["prior_std"]
+    has_prior = np.isfinite(prior_std)
+    data_only = fisher.copy()
+    data_only[has_prior, has_prior] -= (fitted.scale[has_prior] / prior_std[has_prior]) ** 2
+    report = identifiability(names, data_only, correlation)
     values = {}
     for j, entries in enumerate(fitted.entries):
         for entry in entries:

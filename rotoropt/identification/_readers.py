@@ -6,6 +6,7 @@ is read through a small TOML mapping (docs/identification.md, "Generic CSV")::
 
     csv = "flight.csv"            # relative to the mapping file
     rotors = 4
+    speeds = "held"               # or "instants": how rotor speeds are sampled (resampling)
     [columns]                     # signal = column name; missing signals are left out
     time = "t_us"
     x = "pos_n"  ...  Omega_1 = "rpm1"  ...  v_1 = "volt1"
@@ -164,9 +165,10 @@ def read_mapped_csv(mapping: str | Path, *, rate: float | None = None) -> Flight
         spec = tomllib.loads(mapping.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as error:
         raise ValueError(f"{mapping}: not valid TOML: {error}") from None
+    keys = ["csv", "rotors", "columns", "units", "speeds"]
     for key in spec:
-        if key not in ("csv", "rotors", "columns", "units"):
-            close = difflib.get_close_matches(key, ["csv", "rotors", "columns", "units"], n=1)
+        if key not in keys:
+            close = difflib.get_close_matches(key, keys, n=1)
             hint = f"; did you mean {close[0]!r}?" if close else ""
             raise ValueError(f"{mapping}: unknown key {key!r}{hint}")
     if not isinstance(spec.get("csv"), str):
@@ -174,6 +176,12 @@ def read_mapped_csv(mapping: str | Path, *, rate: float | None = None) -> Flight
     rotors = spec.get("rotors")
     if isinstance(rotors, bool) or not isinstance(rotors, int) or rotors < 1:
         raise ValueError(f"{mapping}: rotors = {rotors!r}: the number of rotors, a whole number")
+    speeds = spec.get("speeds", "held")
+    if speeds not in ("held", "instants"):
+        raise ValueError(
+            f"{mapping}: speeds = {speeds!r}: 'held' (each value holds over its interval, "
+            "as ESC telemetry) or 'instants' (samples of the continuous speed)"
+        )
     columns, units = spec.get("columns", {}), spec.get("units", {})
     signals = ("time", *STATE_NAMES) + tuple(
         f"{p}_{i + 1}" for p in ("Omega", "v") for i in range(rotors)
@@ -194,7 +202,7 @@ def read_mapped_csv(mapping: str | Path, *, rate: float | None = None) -> Flight
             raise ValueError(f"{mapping}: columns: {signal} = {column!r}: no such column{hint}")
         table[signal] = raw[column] * _scale(units, signal, str(mapping))
     table["time"] = table["time"] - table["time"][0]
-    return _log_from_columns(table, str(mapping), rate)
+    return _log_from_columns(table, str(mapping), rate, speed_held=speeds == "held")
 
 
 def read_log(path: str | Path, *, rate: float | None = None) -> FlightLog:
