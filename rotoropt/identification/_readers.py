@@ -6,6 +6,7 @@ is read through a small TOML mapping (docs/identification.md, "Generic CSV")::
 
     csv = "flight.csv"            # relative to the mapping file
     rotors = 4
+    speeds = "held"               # or "instants": how rotor speeds are sampled (resampling)
     [columns]                     # signal = column name; missing signals are left out
     time = "t_us"
     x = "pos_n"  ...  Omega_1 = "rpm1"  ...  v_1 = "volt1"
@@ -59,8 +60,9 @@ _GROUPS = {
 def log_from_flight(result, *, rate: float = 100.0, source: str | None = None) -> FlightLog:
     """A :class:`FlightLog` of a :class:`~rotoropt.FlightResult` at ``rate`` Hz.
 
-    States and rotor speeds are sampled, voltages averaged over each new interval
-    (they are held between physics steps). The states are the true plant states: add
+    States are sampled; rotor speeds (the simulator's states at instants) are averaged
+    over each new interval as the integral of their linear interpolant, voltages (held
+    between physics steps) as held signals. The states are the true plant states: add
     sensor noise to the log for a realistic test (as ``studies/identify.py`` does).
     """
     n = result.n_rotors
@@ -73,6 +75,7 @@ def log_from_flight(result, *, rate: float = 100.0, source: str | None = None) -
         voltage_time=result.time,
         voltage=result.voltage[:, :n],
         source=source or f"flight of {result.vehicle}",
+        speed_held=False,
     )
 
 
@@ -102,7 +105,9 @@ def _rotor_columns(table: dict, prefix: str) -> list[str]:
     return names
 
 
-def _log_from_columns(table: dict, source: str, rate: float | None) -> FlightLog:
+def _log_from_columns(
+    table: dict, source: str, rate: float | None, speed_held: bool = True
+) -> FlightLog:
     time = table["time"]
     state = np.column_stack([table.get(name, np.full(time.size, np.nan)) for name in STATE_NAMES])
     speeds = _rotor_columns(table, "Omega")
@@ -123,6 +128,7 @@ def _log_from_columns(table: dict, source: str, rate: float | None) -> FlightLog
         voltage_time=time,
         voltage=voltage,
         source=source,
+        speed_held=speed_held,
     )
 
 
@@ -135,7 +141,8 @@ def read_csv(path: str | Path, *, rate: float | None = None) -> FlightLog:
             f"{path}: no 'time' column, so not a rotoropt CSV; for another CSV write a "
             "column mapping (docs/identification.md) and pass the mapping .toml"
         )
-    return _log_from_columns(table, str(path), rate)
+    # rotoropt's rotor-speed columns are the simulator's states at instants.
+    return _log_from_columns(table, str(path), rate, speed_held=False)
 
 
 def _scale(units: dict, signal: str, where: str) -> float:
@@ -158,9 +165,10 @@ def read_mapped_csv(mapping: str | Path, *, rate: float | None = None) -> Flight
         spec = tomllib.loads(mapping.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as error:
         raise ValueError(f"{mapping}: not valid TOML: {error}") from None
+    keys = ["csv", "rotors", "columns", "units", "speeds"]
     for key in spec:
-        if key not in ("csv", "rotors", "columns", "units"):
-            close = difflib.get_close_matches(key, ["csv", "rotors", "columns", "units"], n=1)
+        if key not in keys:
+            close = difflib.get_close_matches(key, keys, n=1)
             hint = f"; did you mean {close[0]!r}?" if close else ""
             raise ValueError(f"{mapping}: unknown key {key!r}{hint}")
     if not isinstance(spec.get("csv"), str):
@@ -168,6 +176,12 @@ def read_mapped_csv(mapping: str | Path, *, rate: float | None = None) -> Flight
     rotors = spec.get("rotors")
     if isinstance(rotors, bool) or not isinstance(rotors, int) or rotors < 1:
         raise ValueError(f"{mapping}: rotors = {rotors!r}: the number of rotors, a whole number")
+    speeds = spec.get("speeds", "held")
+    if speeds not in ("held", "instants"):
+        raise ValueError(
+            f"{mapping}: speeds = {speeds!r}: 'held' (each value holds over its interval, "
+            "as ESC telemetry) or 'instants' (samples of the continuous speed)"
+        )
     columns, units = spec.get("columns", {}), spec.get("units", {})
     signals = ("time", *STATE_NAMES) + tuple(
         f"{p}_{i + 1}" for p in ("Omega", "v") for i in range(rotors)
@@ -188,7 +202,7 @@ def read_mapped_csv(mapping: str | Path, *, rate: float | None = None) -> Flight
             raise ValueError(f"{mapping}: columns: {signal} = {column!r}: no such column{hint}")
         table[signal] = raw[column] * _scale(units, signal, str(mapping))
     table["time"] = table["time"] - table["time"][0]
-    return _log_from_columns(table, str(mapping), rate)
+    return _log_from_columns(table, str(mapping), rate, speed_held=speeds == "held")
 
 
 def read_log(path: str | Path, *, rate: float | None = None) -> FlightLog:

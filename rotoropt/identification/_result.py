@@ -80,9 +80,12 @@ class IdentificationResult:
     """(m,) the starting (file) values."""
     std_error: np.ndarray
     """(m,) standard errors, SI units (inf where the data cannot see a parameter), from the
-    segment-robust sandwich ``F^-1 B F^-1`` of the Gauss-Newton information ``F`` (see
+    robust sandwich ``F^-1 B F^-1`` of the Gauss-Newton information ``F``, ``B`` the
+    Newey-West covariance of the segments' scores plus the priors' information (see
     :mod:`rotoropt.identification._fit`): equal to the plain Gauss-Newton errors for white
-    residuals, wider where unmodelled turbulence correlates them."""
+    residuals, wider where unmodelled turbulence correlates them. A parameter only its
+    prior informs keeps the prior's standard deviation. Noise and correlation, not bias:
+    see docs/identification.md for what a 100 Hz log cannot carry."""
     correlation: np.ndarray
     """(m, m) correlation matrix of the estimates."""
     identifiability: Identifiability
@@ -102,11 +105,15 @@ class IdentificationResult:
     message: str = ""
     iterations: int = 0
     passes: int = 1
-    """ipopt solves (the weights are re-estimated from the residuals between passes)."""
+    """Levenberg-Marquardt solves (the weights are re-estimated from the residuals between
+    passes)."""
     log_source: str = ""
     segment_samples: int = 0
     gauss_newton_std_error: np.ndarray = field(default_factory=lambda: np.zeros(0))
     """(m,) the plain Gauss-Newton standard errors ``sqrt(diag(F^-1))``, for comparison."""
+    at_bound: tuple[str, ...] = ()
+    """The fitted parameters that ended on a bound (their intervals then mean little: the
+    data pull them beyond it, so the bound, not the data, sets the value)."""
 
     def interval(self, level: float = 0.95) -> np.ndarray:
         """(m, 2) normal-approximation confidence intervals; 95 % by default."""
@@ -160,12 +167,11 @@ class IdentificationResult:
             "passes": self.passes,
             "samples": int(self.time.size),
             "vehicle_problem": self.vehicle_problem,
+            "at_bound": list(self.at_bound),
         }
 
-    def vehicle_toml(self) -> str:
-        """The identified vehicle as a vehicle file, the fit recorded in its comments."""
-        from ._vehicle_toml import vehicle_toml
-
+    def _comment(self) -> str:
+        """The fit, as the comment lines of the identified vehicle's file."""
         if self.vehicle is None:
             raise ValueError(f"no identified vehicle to write: {self.vehicle_problem}")
         lines = [f"Identified by rotoropt from {self.log_source}", "Fitted (95 % intervals):"]
@@ -175,15 +181,23 @@ class IdentificationResult:
                 f"(was {self.nominal[j]:.6g})"
             )
         lines.append(f"Identifiability: {self.identifiability.summary()}")
+        if self.at_bound:
+            lines.append(f"On a bound (set by it, not by the data): {', '.join(self.at_bound)}")
         lines.append("Every other value is the starting vehicle's.")
-        return vehicle_toml(self.vehicle, comment="\n".join(lines))
+        return "\n".join(lines)
+
+    def vehicle_toml(self) -> str:
+        """The identified vehicle as a vehicle file, the fit recorded in its comments."""
+        from rotoropt.vehicle import vehicle_toml
+
+        return vehicle_toml(self.vehicle, comment=self._comment())
 
     def save(self, path: str | Path) -> Path:
-        """Write :meth:`vehicle_toml` to ``path`` atomically."""
-        from rotoropt._util.output import atomic_write_text, output_file
+        """Write :meth:`vehicle_toml` to ``path`` atomically
+        (:func:`rotoropt.vehicle.save_vehicle`)."""
+        from rotoropt.vehicle import save_vehicle
 
-        text = self.vehicle_toml()
-        return atomic_write_text(output_file(path, what="vehicle file", suffixes=(".toml",)), text)
+        return save_vehicle(self.vehicle, path, comment=self._comment())
 
     def plot(self, path: str | Path | None = None):
         """Residuals per signal over time; saved when ``path`` is given."""
