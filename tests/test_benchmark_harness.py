@@ -65,7 +65,11 @@ _QUICK_FIGURES = {
         )
         for what in ("time per control step", "build")
     }
-    | {f"LTV {mode}, time per control step" for mode in ("hover", "plan")},
+    | {f"LTV {mode}, time per control step" for mode in ("hover", "plan")}
+    | {
+        f"NMPC {route}, time per step after the fault"
+        for route in ("Riccati route (default)", "OSQP every step")
+    },
     "sweeps": {
         "sweep in-process, 1 thread",
         "sweep in-process, 2 threads",
