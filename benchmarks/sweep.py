@@ -25,6 +25,7 @@ empty task.
 
 from __future__ import annotations
 
+import argparse
 import multiprocessing
 import os
 import resource
@@ -269,5 +270,13 @@ def run(quick: bool = False) -> dict:
     }
 
 
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="tiny sizes, to check the code runs")
+    args = parser.parse_args(argv)
+    print("\n".join(run(quick=args.quick)["markdown"]))
+    return 0
+
+
 if __name__ == "__main__":
-    print("\n".join(run(quick="--quick" in sys.argv)["markdown"]))
+    raise SystemExit(main())
