@@ -1,12 +1,10 @@
 """Nonlinear MPC on the full model: multiple shooting, real-time iteration or ipopt.
 
-Prediction model: one RK4 step of :attr:`Model.dynamics` (of
-:func:`~rotoropt.mpc._nmpc_model.prediction_model`: the plant's model with the closed-form
-inflow) per control step, driven
-(with ``actuator_lag``, the default) by the rotor states ``s`` of ``fly``'s speed
-loop, a first-order lag of the commands ``s_c`` solved exactly within the step
-(:mod:`rotoropt.mpc._nmpc_model`), plus a constant acceleration disturbance ``d`` on the
-velocity and rate rows, estimated online from the one-step prediction error.
+Prediction model: one RK4 step per control step of the plant's model with the closed-form
+inflow, driven (with ``actuator_lag``, the default) by the rotor states ``s`` of ``fly``'s
+speed loop, a first-order lag of the commands ``s_c`` solved exactly within the step, plus
+a constant acceleration disturbance ``d`` on the velocity and rate rows, estimated online
+from the one-step prediction error.
 
 Variables ``w = (x_0..x_N, s_c,0..s_c,N-1, sigma_1..sigma_N)``, positions relative to
 the vehicle, yaw unwrapped near the current yaw. Cost: a least-squares residual (the
@@ -17,7 +15,7 @@ the L1 slack term ``rho_1 sum sigma``. Constraints: ``x_0`` measured, ``x_{k+1} 
 F(x_k, s_c,k, d)``, the rotor box, ``|c(x_k)| <= limit (1 + sigma_k)``, ``sigma >= 0``
 and the speed loop's voltage rows (as in :class:`LinearMpc`).
 
-``solver="rti"``: one Gauss-Newton SQP step per control step (:mod:`rotoropt.mpc._rti`);
+``solver="rti"``: one Gauss-Newton SQP step per control step (real-time iteration);
 ``solver="ipopt"``: the same NLP solved to convergence, for reference.
 """
 
