@@ -25,7 +25,17 @@ import casadi as ca
 from rotoropt.model._integrators import RK4, explicit_rk_step
 from rotoropt.model._model import Model
 from rotoropt.physics._frames import rot_z, rotation_inertial_from_body, wrap_angle
-from rotoropt.physics._rigid_body import N_BODY_STATES, PHI, PSI, ROTOR_SPEEDS, THETA, VELOCITY
+from rotoropt.physics._rigid_body import (
+    ATTITUDE,
+    N_BODY_STATES,
+    PHI,
+    POSITION,
+    PSI,
+    RATES,
+    ROTOR_SPEEDS,
+    THETA,
+    VELOCITY,
+)
 
 __all__ = [
     "FLOOR",
@@ -100,9 +110,14 @@ def state_error(x, ref):
     """State error in the reference's heading frame (12,): position, inertial velocity,
     attitude, rates. ``ref`` = (position, NED velocity, roll, pitch, yaw, rates), then
     the rotor states with the actuator lag (their errors appended)."""
-    rot = rot_z(ref[8])
+    rot = rot_z(ref[PSI])
     velocity = rotation_inertial_from_body(x[PHI], x[THETA], x[PSI]) @ x[VELOCITY]
-    error = [rot @ (x[0:3] - ref[0:3]), rot @ (velocity - ref[3:6]), x[6:12] - ref[6:12]]
+    error = [
+        rot @ (x[POSITION] - ref[POSITION]),
+        rot @ (velocity - ref[VELOCITY]),
+        x[ATTITUDE] - ref[ATTITUDE],
+        x[RATES] - ref[RATES],
+    ]
     if ref.numel() > N_BODY_STATES:
         error.append(x[ROTOR_SPEEDS] - ref[ROTOR_SPEEDS])
     return ca.vertcat(*error)

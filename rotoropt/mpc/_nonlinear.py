@@ -57,7 +57,7 @@ from rotoropt.mpc._nmpc_model import (
 )
 from rotoropt.mpc._records import internals as mpc_internals
 from rotoropt.mpc._rti import ShootingQp
-from rotoropt.physics._rigid_body import N_BODY_STATES
+from rotoropt.physics._rigid_body import N_BODY_STATES, PSI, ROTOR_SPEEDS
 from rotoropt.vehicle._parts import Vehicle
 
 __all__ = ["NonlinearMpc"]
@@ -191,7 +191,7 @@ class NonlinearMpc:
             soft += [c - slack[k], c + slack[k]]
         if hover.lag is not None:
             a_c, a_s, _, _ = hover.lag.voltage_rows()
-            soft += [ca.DM(a_c) * inputs[:, k] + ca.DM(a_s) * states[12:, k]
+            soft += [ca.DM(a_c) * inputs[:, k] + ca.DM(a_s) * states[ROTOR_SPEEDS, k]
                      for k in range(horizon)]  # fmt: skip
         residuals.append(math.sqrt(cfg.weights.slack) * slack)
         residual = ca.vertcat(*residuals)
@@ -225,7 +225,7 @@ class NonlinearMpc:
         q_sqrt, p_sqrt = self._weights()
         weights = np.array([q_sqrt] * (horizon - 1) + [p_sqrt])
         yaw_free = weights.copy()
-        yaw_free[:, :, 8] = 0.0  # the yaw error's column: out of the cost
+        yaw_free[:, :, PSI] = 0.0  # the yaw error's column: out of the cost
         self._stage_weights = {True: weights, False: yaw_free}
         settings = cfg.osqp_settings(scaling=self._scaling, rho=self._qp_rho)
         lag = self.hover.lag
@@ -249,7 +249,7 @@ class NonlinearMpc:
         """Square roots of the stage weight (on the 12 errors; none on the rotor states)
         and of the hover LQR's Riccati terminal weight (the LMPC's), both (nx, nx)."""
         q = np.zeros((self.n_states, self.n_states))
-        q[:12, :12] = np.sqrt(self.config.weights.state_matrix())
+        q[:N_BODY_STATES, :N_BODY_STATES] = np.sqrt(self.config.weights.state_matrix())
         # Symmetric square root: P is singular along rotor states with no effect (n > 4).
         values, vectors = np.linalg.eigh(self.terminal)
         return q, np.sqrt(np.maximum(values, 0.0))[:, None] * vectors.T
@@ -350,7 +350,7 @@ class NonlinearMpc:
         states[:-1], states[-1] = old[1:], old[-1]
         states[:, 0:3] -= state[0:3] - self._previous[2]
         # Keep the guessed yaw continuous with the measured one.
-        states[:, 8] -= 2 * np.pi * np.round((old[1, 8] - x0[8]) / (2 * np.pi))
+        states[:, PSI] -= 2 * np.pi * np.round((old[1, PSI] - x0[PSI]) / (2 * np.pi))
         end_s, end = n_x + n_s, n_x + n_s + n_soft
         out[n_x : end_s - n], out[end_s - n : end_s] = w[n_x + n : end_s], w[end_s - n : end_s]
         out[end_s : end - 1], out[end - 1] = w[end_s + 1 : end], w[end - 1]

@@ -32,6 +32,7 @@ import casadi as ca
 import numpy as np
 
 from rotoropt._util.fast_call import BufferedFunction
+from rotoropt.physics._rigid_body import ROTOR_SPEEDS
 
 __all__ = ["UnconstrainedStep", "riccati_function"]
 
@@ -167,7 +168,7 @@ def _margins(data: dict, dx, ds, horizon: int, n_x: int, voltage):
                ca.vec(free * (high - s_new)), ca.vec(side * gradient)]  # fmt: skip
     if voltage is not None:
         a_c, a_s = (ca.repmat(ca.DM(v), 1, horizon) for v in voltage)
-        rotors = data["states"][12:, :horizon] + dx[12:, :horizon]
+        rotors = data["states"][ROTOR_SPEEDS, :horizon] + dx[ROTOR_SPEEDS, :horizon]
         volts = ca.vec(a_c * s_new + a_s * rotors)
         margins += [volts - data["v_low"], data["v_high"] - volts]
     return ca.mmin(ca.vertcat(*margins))

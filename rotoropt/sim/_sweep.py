@@ -152,15 +152,9 @@ def sweep(
     dt, output_dt = _grid(dt, output_dt)
     cases, flown = _check_cases(cases, dt)
     indices = _samples(samples)
-    dispersion = Dispersion() if dispersion is None else dispersion
-    if not isinstance(dispersion, Dispersion):
-        raise ValueError(f"dispersion = {dispersion!r}: expected a Dispersion or None")
-    seed = _count(seed, "seed", 0)
-    lost_distance = _positive(lost_distance, "lost_distance")
-    threads = _count(threads, "threads")
-    retries = _count(retries, "retries", 0)
-    if chunk is not None:
-        chunk = _count(chunk, "chunk")
+    dispersion, seed, lost_distance, threads, retries, chunk = _check_options(
+        dispersion, seed, lost_distance, threads, retries, chunk
+    )
 
     scales, seeds = sample_draws(seed, indices, dispersion)
     n_time = max(int(round(c.duration / output_dt)) + 1 for c in cases)
@@ -197,6 +191,21 @@ def sweep(
             wall=time.perf_counter() - began, compute=float(np.sum(compute)), chunks=len(tasks)
         )
     return dataset
+
+
+def _check_options(dispersion, seed, lost_distance, threads, retries, chunk) -> tuple:
+    """The sweep's scalar options, checked (a clear error naming the value)."""
+    dispersion = Dispersion() if dispersion is None else dispersion
+    if not isinstance(dispersion, Dispersion):
+        raise ValueError(f"dispersion = {dispersion!r}: expected a Dispersion or None")
+    return (
+        dispersion,
+        _count(seed, "seed", 0),
+        _positive(lost_distance, "lost_distance"),
+        _count(threads, "threads"),
+        _count(retries, "retries", 0),
+        None if chunk is None else _count(chunk, "chunk"),
+    )
 
 
 def _check_cases(cases, dt: float) -> tuple[list[SweepCase], list[SweepCase]]:

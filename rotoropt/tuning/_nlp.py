@@ -123,6 +123,27 @@ def _describe(g: np.ndarray, upper: np.ndarray, labels: tuple[str, ...]) -> str:
     )
 
 
+def _constraints(constraint, x, constraint_upper, labels) -> tuple:
+    """``(g, g_upper, labels)``: the constraint expression at ``x`` (none: 0 rows), its
+    upper bounds broadcast to its rows and a label per row."""
+    g = constraint(x) if constraint is not None else ca.MX(0, 1)
+    m = int(g.numel())
+    g_upper = np.broadcast_to(np.asarray(constraint_upper, float), (m,)) if m else np.zeros(0)
+    if m and len(labels) != m:
+        labels = tuple(f"g[{k}]" for k in range(m))
+    return g, g_upper, labels
+
+
+def _starts(x0, lower, upper, multi_start: int, spread: float, seed) -> list[np.ndarray]:
+    """``x0`` and ``multi_start - 1`` points around it (uniform, half-width ``spread``,
+    clipped to the bounds) from ``numpy.random.default_rng(seed)``."""
+    rng = np.random.default_rng(seed)
+    return [x0] + [
+        np.clip(x0 + rng.uniform(-spread, spread, x0.size), lower, upper)
+        for _ in range(multi_start - 1)
+    ]
+
+
 def minimise(
     objective: ca.Function,
     x0,
@@ -175,11 +196,8 @@ def minimise(
     x0, lower, upper = _checked_start(x0, lower, upper, multi_start)
     n = x0.size
     x = ca.MX.sym("x", n)
-    g = constraint(x) if constraint is not None else ca.MX(0, 1)
+    g, g_upper, labels = _constraints(constraint, x, constraint_upper, labels)
     m = int(g.numel())
-    g_upper = np.broadcast_to(np.asarray(constraint_upper, float), (m,)) if m else np.zeros(0)
-    if m and len(labels) != m:
-        labels = tuple(f"g[{k}]" for k in range(m))
     cost_fun = ca.Function("cost", [x], [objective(x), g])
     record = _Recorder(g_upper, feasibility_tol * np.maximum(1.0, np.abs(g_upper)), progress, began)
     f0, g0 = (np.asarray(v, float).ravel() for v in cost_fun(x0))
@@ -188,10 +206,7 @@ def minimise(
         raise ValueError(f"the objective at the initial guess is {initial_cost}; check the inputs")
     options = _ipopt_options(max_iter, tol, _Monitor(n, m, record), solver_options)
     solver = ca.nlpsol("tune", "ipopt", {"x": x, "f": objective(x), "g": g}, options)
-    rng = np.random.default_rng(seed)
-    starts = [x0] + [
-        np.clip(x0 + rng.uniform(-spread, spread, n), lower, upper) for _ in range(multi_start - 1)
-    ]
+    starts = _starts(x0, lower, upper, multi_start, spread, seed)
     bounds = {"lbx": lower, "ubx": upper, "ubg": g_upper, "lbg": -np.inf}
     converged, iterations, status, x_last = _run_starts(solver, starts, bounds, cost_fun, record)
     if converged:

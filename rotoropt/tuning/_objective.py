@@ -112,7 +112,7 @@ def _period_cost(loop: ClosedLoop, objective: str) -> ca.Function:
     x_next, xc_next, totals_next, log = period(*ins)
     state = log[layout["state"], :]
     command = log[layout["omega_cmd"], :] / omega_max
-    speed = (state[12:, :] if loop.motors else log[layout["omega_cmd"], :]) / omega_max
+    speed = (state[N_BODY_STATES:, :] if loop.motors else log[layout["omega_cmd"], :]) / omega_max
     limits = (
         hover / omega_max,
         gains[GAIN_NAMES.index("idle")],

@@ -202,5 +202,5 @@ def _motor_lag(model: Model, gains: np.ndarray) -> float:
     """Time constant (s) of the closed motor-speed loop at hover: ``tau / (1 + motor_p)``."""
     system = linearize(model, trim(model), inputs="voltage")
     n = model.n_rotors
-    tau = float(np.max(-1.0 / np.diag(system.A)[12 : N_BODY_STATES + n]))
+    tau = float(np.max(-1.0 / np.diag(system.A)[N_BODY_STATES : N_BODY_STATES + n]))
     return tau / (1.0 + gains[GAIN_NAMES.index("motor_p")])
