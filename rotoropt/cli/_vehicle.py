@@ -128,11 +128,12 @@ def _print_hover(vehicle, model) -> None:
     import numpy as np
 
     from rotoropt.analysis._allocation import hover_rotor_speeds
+    from rotoropt.physics._rigid_body import N_BODY_STATES
 
     omega = hover_rotor_speeds(model)
-    _, _, thrust, torque = model.wrench(np.zeros(12), omega, np.zeros(3))
+    _, _, thrust, torque = model.wrench(np.zeros(N_BODY_STATES), omega, np.zeros(3))
     volts = np.asarray(model.hold_voltage(omega, torque)).ravel()
-    current, power = model.electrical(np.concatenate([np.zeros(12), omega]), volts)
+    current, power = model.electrical(np.concatenate([np.zeros(N_BODY_STATES), omega]), volts)
     thrust = np.asarray(thrust).ravel()
     print(
         "\n  hover (balances the weight "

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rotoropt.physics._rigid_body import N_BODY_STATES
 from rotoropt.references._curves import ReferenceSamples
 from rotoropt.references._demand import THRUST_LIMIT, reference_demand
 
@@ -210,7 +211,9 @@ def expected_errors(
     model, log, fitted, shots = prepare(vehicle, log, fit, model=None, motors=None, segment=segment)
     z = fitted.nominal / fitted.scale
     nodes = initial_nodes(shots, z, np.zeros(shots.data.shape[1]))
-    sigma = np.concatenate([std, np.full(shots.data.shape[1] - 12, 1.0)])  # unlogged: unused
+    sigma = np.concatenate(
+        [std, np.full(shots.data.shape[1] - N_BODY_STATES, 1.0)]
+    )  # unlogged: unused
     no_prior = np.full(len(fitted), np.inf)
     fisher, _ = information(shots, fitted, nodes, fitted.nominal, sigma, no_prior)
     covariance = np.linalg.pinv(fisher, hermitian=True)

@@ -62,9 +62,9 @@ def initial_nodes(shooting: Shooting, z0: np.ndarray, fallback: np.ndarray) -> n
     if shooting.chained_speeds:
         x = nodes[0].copy()
         for j in range(shooting.time.size - 1):
-            x[:N_BODY_STATES] = nodes[j, :12]
+            x[:N_BODY_STATES] = nodes[j, :N_BODY_STATES]
             x = np.asarray(shooting.step(x, shooting.inputs[j], z0)).ravel()
-            nodes[j + 1, 12:-3] = x[12:-3]
+            nodes[j + 1, N_BODY_STATES:-3] = x[N_BODY_STATES:-3]
     return nodes[shooting.starts]
 
 

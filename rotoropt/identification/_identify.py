@@ -10,6 +10,7 @@ import numpy as np
 from rotoropt.errors import VehicleError
 from rotoropt.model._model import Model
 from rotoropt.model._resolve import as_vehicle
+from rotoropt.physics._rigid_body import N_BODY_STATES
 
 from ._apply import check_fittable, vehicle_with
 from ._fit import information, initial_nodes, score_covariance, solve
@@ -242,7 +243,7 @@ def _weighted_fit(model, shots, fitted, limits, sigma, max_iter):
     floor = 1e-9 * sigma  # a noiseless synthetic log must not give an infinite weight
     fallback = np.zeros(shots.data.shape[1])
     if shots.motors:
-        fallback[12:-3] = hover_rotor_speeds(model)
+        fallback[N_BODY_STATES:-3] = hover_rotor_speeds(model)
     start = (fitted.nominal, initial_nodes(shots, fitted.nominal / fitted.scale, fallback))
     measured = shots.mask.sum(axis=0) > 0
     passes, iterations = 0, 0

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rotoropt.physics._rigid_body import STATE_NAMES
+from rotoropt.physics._rigid_body import N_BODY_STATES, STATE_NAMES
 
 __all__ = ["FlightLog", "resample"]
 
@@ -39,7 +39,7 @@ def _checked_time(value, source: str) -> np.ndarray:
 
 def _checked_state(value, n: int, source: str) -> np.ndarray:
     state = np.array(value, dtype=float)
-    if state.shape != (n, 12):
+    if state.shape != (n, N_BODY_STATES):
         raise ValueError(f"{source}: state has shape {state.shape}; expected ({n}, 12)")
     if np.any(np.isinf(state)):
         raise ValueError(f"{source}: state holds infinite values")

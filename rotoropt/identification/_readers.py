@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rotoropt.physics._rigid_body import STATE_NAMES
+from rotoropt.physics._rigid_body import N_BODY_STATES, STATE_NAMES
 
 from ._log import FlightLog, resample
 
@@ -69,7 +69,7 @@ def log_from_flight(result, *, rate: float = 100.0, source: str | None = None) -
     return resample(
         rate=rate,
         state_time=result.time,
-        state=result.state[:, :12],
+        state=result.state[:, :N_BODY_STATES],
         speed_time=result.time,
         rotor_speed=result.rotor_speed,
         voltage_time=result.time,

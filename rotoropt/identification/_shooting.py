@@ -75,7 +75,7 @@ class Shooting:
     @property
     def chained_speeds(self) -> bool:
         """Unlogged rotor speeds (motors) are simulated along the log for the start."""
-        return self.motors and not np.any(self.mask[:, 12:-3])
+        return self.motors and not np.any(self.mask[:, N_BODY_STATES:-3])
 
 
 def motor_substeps(model: Model, dt: float) -> int:
@@ -90,7 +90,7 @@ def motor_substeps(model: Model, dt: float) -> int:
     torque = model.wrench(x[:N_BODY_STATES], hover, np.zeros(3))[3]
     volts = model.hold_voltage(hover, torque)
     a = np.asarray(model.dynamics_motors_wind_jacobian(x, volts, np.zeros(3))[0])
-    tau = -1.0 / np.diag(a)[12:]
+    tau = -1.0 / np.diag(a)[N_BODY_STATES:]
     return max(1, int(np.ceil(4.0 * dt / tau.min())))
 
 
@@ -118,7 +118,9 @@ def _step(model: Model, dt: float, motors: bool, z, p) -> ca.Function:
     acceleration = slope + 2 * s * curvature
     # The rotors' acceleration reacts on the airframe (rotor inertia); the model's accel
     # form is dynamics_param when the acceleration is zero.
-    body = model._dynamics_accel_param(xa[:N_BODY_STATES], speed, acceleration, xa[12:15], p)
+    body = model._dynamics_accel_param(
+        xa[:N_BODY_STATES], speed, acceleration, xa[N_BODY_STATES : N_BODY_STATES + 3], p
+    )
     f = ca.Function("f", [xa, u, z], [ca.vertcat(body, 0, 0, 0, 1 / dt)])
     augmented = explicit_rk_step(f, dt, RK4)
     x = ca.SX.sym("x", 15)

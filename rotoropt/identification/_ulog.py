@@ -30,7 +30,7 @@ import casadi as ca
 import numpy as np
 
 from rotoropt.physics._frames import rotation_body_from_inertial
-from rotoropt.physics._rigid_body import RATES
+from rotoropt.physics._rigid_body import N_BODY_STATES, RATES
 
 from ._log import FlightLog, resample
 
@@ -101,7 +101,7 @@ def _states(ulog, seconds) -> tuple[np.ndarray, np.ndarray]:
     euler = euler_from_quaternion(np.column_stack([attitude.data[f"q[{i}]"] for i in range(4)]))
     euler[:, 2] = np.unwrap(euler[:, 2])
     t_rates = seconds(rates)
-    state = np.full((t_rates.size, 12), np.nan)
+    state = np.full((t_rates.size, N_BODY_STATES), np.nan)
     state[:, RATES] = np.column_stack([rates.data[f"xyz[{i}]"] for i in range(3)])
     for k in range(3):
         state[:, 6 + k] = np.interp(t_rates, t_att, euler[:, k])

@@ -36,7 +36,7 @@ from rotoropt.mpc._osqp_call import report, solver_output_to_log, update_failed
 from rotoropt.mpc._qp_pattern import Triplets
 from rotoropt.mpc._riccati import UnconstrainedStep, riccati_function
 from rotoropt.mpc._shooting_stage import stage_function
-from rotoropt.physics._rigid_body import ROTOR_SPEEDS
+from rotoropt.physics._rigid_body import N_BODY_STATES, ROTOR_SPEEDS
 
 __all__ = ["ShootingQp", "SqpStep"]
 # OSQP reads bounds at or beyond this value as infinite (OSQP_INFTY).
@@ -184,7 +184,9 @@ class ShootingQp:
         if self._voltage is not None:
             k_rows = n_rows + np.arange(n * horizon)
             out.add(k_rows, o_s + np.arange(n * horizon), ac + np.tile(np.arange(n), horizon))
-            rotor = np.array([n_x * k + 12 + i for k in range(horizon) for i in range(n)])
+            rotor = np.array(
+                [n_x * k + N_BODY_STATES + i for k in range(horizon) for i in range(n)]
+            )
             out.add(k_rows, rotor, as_ + np.tile(np.arange(n), horizon))
             n_rows += n * horizon
         self._v_rows = n_rows

@@ -28,6 +28,7 @@ from rotoropt._util.threads import one_blas_thread
 from rotoropt.errors import SimulationError
 from rotoropt.model._resolve import as_model
 from rotoropt.physics._frames import rotation_body_from_inertial
+from rotoropt.physics._rigid_body import N_BODY_STATES
 from rotoropt.sim._metrics import flight_metrics
 
 from ._sweep_spec import SweepCase
@@ -187,7 +188,7 @@ def _pid_flights(task: Task, model):
     duration = result.time[-1] - result.time[0]
     return (
         result.time[::stride],
-        result.state[:, ::stride, :12],
+        result.state[:, ::stride, :N_BODY_STATES],
         result.reference[:, ::stride, 0:3],
         result.energy[:, -1],
         result.saturated_time[:, -1] / duration,
@@ -203,7 +204,7 @@ def _python_flights(task: Task, model):
     n = int(round(case.duration / task.output_dt)) + 1
     t = np.arange(n) * task.output_dt
     k = len(task.samples)
-    state, ref = np.full((k, n, 12), np.nan), np.full((k, n, 3), np.nan)
+    state, ref = np.full((k, n, N_BODY_STATES), np.nan), np.full((k, n, 3), np.nan)
     energy, saturated, failure_time = np.full(k, np.nan), np.full(k, np.nan), np.full(k, np.nan)
     controller = _controller(case.controller, model)
     for b, (scales, seed) in enumerate(zip(task.scales, task.seeds, strict=True)):
@@ -220,7 +221,7 @@ def _python_flights(task: Task, model):
         except SimulationError as error:
             failure_time[b] = error.time if error.time is not None else 0.0
             continue
-        rows = result.state[::stride, :12][:n]
+        rows = result.state[::stride, :N_BODY_STATES][:n]
         state[b, : len(rows)], ref[b, : len(rows)] = rows, result.reference[::stride, 0:3][:n]
         energy[b] = result.energy[-1]
         saturated[b] = float(np.mean(result.saturated[:-1]))
