@@ -125,7 +125,10 @@ def test_motor_constants_and_rotor_inertia_are_recovered(excited, vehicle):
     motor = vehicle.rotors[0].motor
     start = _scaled_motor(vehicle, k_e=1.1, resistance=0.85, rotor_inertia=1.2)
     fit = ("k_e", "resistance", "rotor_inertia")
-    result = identify(start, excited, fit=fit, motors=True)
+    # compiled=False: the motors' step Jacobian for this fit set is ~5.6 MB of C, 1-2 min
+    # of gcc on an empty cache (CI), against ~15 s for the whole fit on CasADi's VM; the
+    # compiled route is tested by the other identification tests.
+    result = identify(start, excited, fit=fit, motors=True, compiled=False)
     true = [motor.k_e, motor.resistance, motor.rotor_inertia]
     np.testing.assert_allclose(result.value, true, rtol=0.1)
     assert result.identifiability.rank == 3
@@ -135,7 +138,9 @@ def test_the_report_names_motor_constants_the_data_cannot_separate(excited, vehi
     # With k_tau = k_e (an ideal BLDC), the motor shows only k_e / R and k_e^2 / R + k_df:
     # two numbers for three constants, a blind direction for any flight. The report must
     # find rank 2 and name it (the fit is cut short: the report is under test).
-    result = identify(vehicle, excited, fit=("k_e", "resistance", "k_df"), motors=True, max_iter=2)
+    fit = ("k_e", "resistance", "k_df")
+    # compiled=False for the reason given in the test above.
+    result = identify(vehicle, excited, fit=fit, motors=True, max_iter=2, compiled=False)
     report = result.identifiability
     assert report.rank == 2
     assert len(report.unidentifiable) == 1
