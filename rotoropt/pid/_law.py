@@ -16,9 +16,10 @@ Speed loop (every physics step): ``v = v_hold(Omega_c) + K (Omega_c - Omega)`` c
 ``[0, v_max]``, with ``v_hold`` the motor's steady-state inverse.
 
 Derivatives act on the measurement through a first-order filter; integrators use
-clamping (conditional integration when the output is saturated in the direction the
-integrator pushes) and a hard limit. The controller state is one flat vector, laid
-out by :data:`CONTROLLER_STATE`.
+conditional integration against the limits they feed and a hard limit
+(:mod:`rotoropt.pid._antiwindup`); the attitude loop brakes its tilt-rate command at the
+tilt limit so the attitude does not overshoot it (:mod:`rotoropt.pid._tilt_guard`).
+The controller state is one flat vector, laid out by :data:`CONTROLLER_STATE`.
 """
 
 from __future__ import annotations
@@ -29,9 +30,12 @@ import casadi as ca
 
 from rotoropt.physics._frames import rotation_inertial_from_body, wrap_angle
 from rotoropt.physics._rigid_body import RATES
+from rotoropt.pid._antiwindup import rate_integral, velocity_integral
 from rotoropt.pid._feedforward import attitude_for_acceleration as _attitude_for_acceleration
 from rotoropt.pid._gains import GAIN_NAMES
 from rotoropt.pid._mixer import prioritised_allocation
+from rotoropt.pid._shapes import clip, sqrt_p
+from rotoropt.pid._tilt_guard import roll_pitch_authority, tilt_brake
 from rotoropt.references._row import (
     REF_ACCELERATION,
     REF_POSITION,
@@ -95,27 +99,9 @@ def state_slices(n_rotors: int) -> dict[str, slice]:
     return out
 
 
-def _clip(x, lo, hi):
-    return ca.fmin(ca.fmax(x, lo), hi)
-
-
-def _sqrt_p(error, gain, accel):
-    """P on position that becomes ``sqrt(2 a |e|)`` far away, so braking fits ``accel``."""
-    k = ca.fmax(gain, 1e-6)
-    linear = accel / (k * k)
-    far = ca.sign(error) * ca.sqrt(2 * accel * ca.fmax(ca.fabs(error) - linear / 2, 0))
-    return ca.if_else(ca.fabs(error) <= linear, k * error, far)
-
-
 def _filtered_derivative(value, previous, filtered, tau, period):
     alpha = period / (tau + period)
     return filtered + alpha * ((value - previous) / period - filtered)
-
-
-def _clamp_integrator(integral, increment, pushes_out, limit):
-    """Integrate unless the output is saturated in the direction of the increment."""
-    grown = ca.if_else(pushes_out, integral, integral + increment)
-    return _clip(grown, -limit, limit)
 
 
 @dataclass(frozen=True)
@@ -184,7 +170,7 @@ def outer_update(
     limits = (gravity, g["max_tilt"], g["max_accel_up"], g["max_accel_down"])
     acc, xy_scale = _limited_acceleration(unsat, *limits)
     increment = _vec(g, "vel_i", "xyz") * v_error * period
-    new_integral = _velocity_integral(
+    new_integral = velocity_integral(
         integral, increment, unsat, xy_scale, state[sl["saturation"]], g
     )
     yaw_ref, yaw_rate = reference[REF_YAW], reference[REF_YAW_RATE]
@@ -214,41 +200,23 @@ def _velocity_reference(error, reference, g):
     reference velocity, within the horizontal speed and climb/descent limits (m/s)."""
     kp = _vec(g, "pos_p", "xyz")
     v_ref_xy = ca.vertcat(
-        _sqrt_p(error[0], kp[0], g["max_accel_xy"]), _sqrt_p(error[1], kp[1], g["max_accel_xy"])
+        sqrt_p(error[0], kp[0], g["max_accel_xy"]), sqrt_p(error[1], kp[1], g["max_accel_xy"])
     )
-    v_ref_z = _sqrt_p(
+    v_ref_z = sqrt_p(
         error[2], kp[2], ca.if_else(error[2] < 0, g["max_accel_up"], g["max_accel_down"])
     )
     v_ref_xy = v_ref_xy + reference[3:5]
     speed = ca.sqrt(ca.sumsqr(v_ref_xy) + 1e-12)
     v_ref_xy = v_ref_xy * ca.fmin(1, g["max_speed_xy"] / speed)
-    v_ref_z = _clip(v_ref_z + reference[5], -g["max_climb"], g["max_descent"])
+    v_ref_z = clip(v_ref_z + reference[5], -g["max_climb"], g["max_descent"])
     return ca.vertcat(v_ref_xy, v_ref_z)
-
-
-def _velocity_integral(integral, increment, unsat, xy_scale, saturation, g):
-    """The velocity integrators after ``increment``, frozen where they would push further
-    into a limit: the tilt limit or the inner loop's roll/pitch saturation (horizontal),
-    the thrust limits (vertical). ``saturation`` is the inner loop's (roll/pitch, thrust
-    excess sign, yaw) flags."""
-    xy_saturated = ca.logic_or(xy_scale < 1 - 1e-9, saturation[0] > 0.5)
-    out_xy = ca.vertcat(
-        *[ca.logic_and(xy_saturated, increment[k] * unsat[k] > 0) for k in range(2)]
-    )
-    top = ca.logic_or(unsat[2] < -g["max_accel_up"], saturation[1] < -0.5)  # out of upward thrust
-    bottom = ca.logic_or(unsat[2] > g["max_accel_down"], saturation[1] > 0.5)
-    out_z = ca.logic_or(ca.logic_and(top, increment[2] < 0), ca.logic_and(bottom, increment[2] > 0))
-    return ca.vertcat(
-        _clamp_integrator(integral[0:2], increment[0:2], out_xy, g["int_limit_xy"]),
-        _clamp_integrator(integral[2], increment[2], out_z, g["int_limit_z"]),
-    )
 
 
 def _limited_acceleration(unsat, gravity, max_tilt, max_up, max_down):
     """The thrust acceleration (NED, m/s^2) within the vertical limits and the combined tilt
     limit ``acos(cos phi cos theta) <= max_tilt``, i.e. ``|a_xy| <= (g - a_z) tan(max_tilt)``,
     and the horizontal scale applied (1 when the tilt limit is not active)."""
-    a_z = _clip(unsat[2], -max_up, max_down)
+    a_z = clip(unsat[2], -max_up, max_down)
     horizontal = ca.sqrt(ca.sumsqr(unsat[0:2]) + 1e-12)
     xy_scale = ca.fmin(1, (gravity - a_z) * ca.tan(max_tilt) / horizontal)
     return ca.vertcat(unsat[0:2] * xy_scale, a_z), xy_scale
@@ -295,7 +263,10 @@ def inner_update(
     thrust = mass * (gravity - acc[2]) / tilt
     yaw_ref = state[sl["yaw_ref"]]
     attitude_error = ca.vertcat(phi_ref - phi, theta_ref - theta, wrap_angle(yaw_ref - psi))
-    rate_ref = _rate_reference(attitude_error, rate_ff, state[sl["yaw_rate_ff"]], phi, theta, g)
+    authority = roll_pitch_authority(allocation, health, inertia, thrust, lower, upper)
+    rate_ref = _rate_reference(
+        attitude_error, rate_ff, state[sl["yaw_rate_ff"]], (phi, theta, rates, authority), g
+    )
 
     rate_error = rate_ref - rates
     dfilt = _filtered_derivative(
@@ -314,7 +285,7 @@ def inner_update(
     increment = _vec(g, "rate_i", ("roll", "pitch", "yaw")) * rate_error * period
     rp_saturated = mix.roll_pitch_scale < 1 - 1e-9
     yaw_saturated = mix.yaw_scale < 1 - 1e-9
-    new_integral = _rate_integral(integral, increment, angular_acc, rp_saturated, yaw_saturated, g)
+    new_integral = rate_integral(integral, increment, angular_acc, rp_saturated, yaw_saturated, g)
     saturation, saturated = _saturation_flags(
         mix.thrust - thrust, thrust, rp_saturated, yaw_saturated
     )
@@ -333,38 +304,33 @@ def inner_update(
     )
 
 
-def _rate_reference(attitude_error, rate_ff, yaw_rate_ff, phi, theta, g):
+def _rate_reference(attitude_error, rate_ff, yaw_rate_ff, measured, g):
     """The attitude loop: Euler-angle rates from P laws on ``attitude_error`` (rad) plus
-    the feed-forwards, within the rate limits, as body rates (rad/s) through W^-1."""
-    euler_rate = ca.vertcat(
-        g["att_p_roll"] * attitude_error[0] + rate_ff[0],
-        g["att_p_pitch"] * attitude_error[1] + rate_ff[1],
-        _sqrt_p(attitude_error[2], g["att_p_yaw"], g["max_yaw_accel"]),
+    the feed-forwards, braked at the tilt limit (:func:`rotoropt.pid._tilt_guard.tilt_brake`,
+    ``measured`` = (phi, theta, body rates, roll/pitch authority)), within the rate
+    limits, as body rates (rad/s) through W^-1."""
+    phi, theta = measured[0], measured[1]
+    roll_pitch = tilt_brake(
+        ca.vertcat(
+            g["att_p_roll"] * attitude_error[0] + rate_ff[0],
+            g["att_p_pitch"] * attitude_error[1] + rate_ff[1],
+        ),
+        *measured,
+        g,
     )
     euler_rate = ca.vertcat(
-        _clip(euler_rate[0], -g["max_rate_rp"], g["max_rate_rp"]),
-        _clip(euler_rate[1], -g["max_rate_rp"], g["max_rate_rp"]),
-        _clip(euler_rate[2] + yaw_rate_ff, -g["max_yaw_rate"], g["max_yaw_rate"]),
+        roll_pitch, sqrt_p(attitude_error[2], g["att_p_yaw"], g["max_yaw_accel"])
+    )
+    euler_rate = ca.vertcat(
+        clip(euler_rate[0], -g["max_rate_rp"], g["max_rate_rp"]),
+        clip(euler_rate[1], -g["max_rate_rp"], g["max_rate_rp"]),
+        clip(euler_rate[2] + yaw_rate_ff, -g["max_yaw_rate"], g["max_yaw_rate"]),
     )
     sp, cp, st, ct = ca.sin(phi), ca.cos(phi), ca.sin(theta), ca.cos(theta)
     w_inverse = ca.vertcat(
         ca.horzcat(1, 0, -st), ca.horzcat(0, cp, sp * ct), ca.horzcat(0, -sp, cp * ct)
     )
     return w_inverse @ euler_rate
-
-
-def _rate_integral(integral, increment, angular_acc, rp_saturated, yaw_saturated, g):
-    """The rate integrators after ``increment``, frozen on an axis whose allocation is
-    saturated while the increment pushes the same way as the demand."""
-    out = ca.vertcat(
-        ca.logic_and(rp_saturated, increment[0] * angular_acc[0] > 0),
-        ca.logic_and(rp_saturated, increment[1] * angular_acc[1] > 0),
-        ca.logic_and(yaw_saturated, increment[2] * angular_acc[2] > 0),
-    )
-    return ca.vertcat(
-        _clamp_integrator(integral[0:2], increment[0:2], out[0:2], g["int_limit_rp"]),
-        _clamp_integrator(integral[2], increment[2], out[2], g["int_limit_yaw"]),
-    )
 
 
 def _saturation_flags(excess, thrust, rp_saturated, yaw_saturated):
@@ -387,4 +353,4 @@ def speed_loop_voltage(omega_cmd, omega, gain, hold_voltage, slope, v_max):
     ``hold_voltage`` (n,) V holds ``omega_cmd`` steady; ``slope`` (n,) V s/rad is its
     derivative with respect to the speed; the feedback gain is ``gain * slope``.
     """
-    return _clip(hold_voltage + gain * slope * (omega_cmd - omega), 0, v_max)
+    return clip(hold_voltage + gain * slope * (omega_cmd - omega), 0, v_max)
