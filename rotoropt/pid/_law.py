@@ -265,7 +265,11 @@ def inner_update(
     attitude_error = ca.vertcat(phi_ref - phi, theta_ref - theta, wrap_angle(yaw_ref - psi))
     authority = roll_pitch_authority(allocation, health, inertia, thrust, lower, upper)
     rate_ref = _rate_reference(
-        attitude_error, rate_ff, state[sl["yaw_rate_ff"]], (phi, theta, rates, authority), g
+        attitude_error,
+        rate_ff,
+        state[sl["yaw_rate_ff"]],
+        (phi, theta, rates, authority),
+        g,
     )
 
     rate_error = rate_ref - rates
@@ -310,21 +314,26 @@ def _rate_reference(attitude_error, rate_ff, yaw_rate_ff, measured, g):
     ``measured`` = (phi, theta, body rates, roll/pitch authority)), within the rate
     limits, as body rates (rad/s) through W^-1."""
     phi, theta = measured[0], measured[1]
-    roll_pitch = tilt_brake(
+    max_rate = g["max_rate_rp"]
+    roll_pitch = clip(
         ca.vertcat(
             g["att_p_roll"] * attitude_error[0] + rate_ff[0],
             g["att_p_pitch"] * attitude_error[1] + rate_ff[1],
         ),
-        *measured,
-        g,
+        -max_rate,
+        max_rate,
     )
+    # Brake after the rate limit, then bring the braked command back within it by one
+    # common scale: a per-axis clip would turn its direction and could grow the tilt again.
+    roll_pitch = tilt_brake(roll_pitch, *measured, g)
+    roll_pitch = roll_pitch * ca.fmin(1, max_rate / ca.fmax(ca.mmax(ca.fabs(roll_pitch)), 1e-12))
     euler_rate = ca.vertcat(
-        roll_pitch, sqrt_p(attitude_error[2], g["att_p_yaw"], g["max_yaw_accel"])
-    )
-    euler_rate = ca.vertcat(
-        clip(euler_rate[0], -g["max_rate_rp"], g["max_rate_rp"]),
-        clip(euler_rate[1], -g["max_rate_rp"], g["max_rate_rp"]),
-        clip(euler_rate[2] + yaw_rate_ff, -g["max_yaw_rate"], g["max_yaw_rate"]),
+        roll_pitch,
+        clip(
+            sqrt_p(attitude_error[2], g["att_p_yaw"], g["max_yaw_accel"]) + yaw_rate_ff,
+            -g["max_yaw_rate"],
+            g["max_yaw_rate"],
+        ),
     )
     sp, cp, st, ct = ca.sin(phi), ca.cos(phi), ca.sin(theta), ca.cos(theta)
     w_inverse = ca.vertcat(
