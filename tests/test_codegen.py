@@ -182,3 +182,18 @@ def test_compiled_reverse_derivative_differentiates_the_loaded_function():
     plain = _codegen.compile_function(step_fn)
     with pytest.raises(RuntimeError, match="Derivatives cannot be calculated"):
         gradient(plain)
+
+
+def test_each_compile_is_logged_once_and_a_cache_hit_is_silent(caplog, tmp_path):
+    """A first run can spend tens of seconds in gcc: the user sees which Function it was
+    and how long it took (INFO on ``rotoropt.codegen``); loading from the cache says
+    nothing."""
+    x = ca.SX.sym("x")
+    logged = ca.Function("logged_once", [x], [ca.cos(x) * x])
+    with caplog.at_level("INFO", logger="rotoropt.codegen"):
+        _codegen.compile_function(logged, directory=tmp_path)
+        _codegen.compile_function(logged, directory=tmp_path)
+    records = [r for r in caplog.records if r.name == "rotoropt.codegen"]
+    assert len(records) == 1
+    assert "compiled logged_once" in records[0].getMessage()
+    assert str(tmp_path) in records[0].getMessage()

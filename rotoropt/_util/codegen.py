@@ -5,11 +5,14 @@ compiler's version (and, with ``-march=native``, the CPU), so a library is rebui
 exactly when something that shapes it changes. Libraries live in
 ``$ROTOROPT_CACHE_DIR`` or ``~/.cache/rotoropt``. Without a compiler,
 :func:`compile_function` returns ``None`` and callers run CasADi's SX virtual machine.
+Each compile is logged at INFO level on the ``rotoropt.codegen`` logger (the first run of
+a large Function can take tens of seconds of gcc).
 """
 
 from __future__ import annotations
 
 import hashlib
+import logging
 import os
 import platform
 import shutil
@@ -31,6 +34,8 @@ __all__ = [
     "compiled_or_vm",
     "compiler",
 ]
+
+_LOG = logging.getLogger("rotoropt.codegen")
 
 DEFAULT_FLAGS = ("-O3", "-march=native", "-ffp-contract=off", "-shared", "-fPIC")
 """gcc flags. ``-ffp-contract=off`` keeps rounding identical to the SX virtual machine
@@ -136,6 +141,13 @@ def compile_function(
                 )
             os.replace(target, library)  # atomic: concurrent runs never see half a file
         compile_time = time.perf_counter() - generated
+        _LOG.info(
+            "compiled %s (%d kB of C) in %.1f s into %s",
+            function.name(),
+            len(code) // 1000,
+            compile_time,
+            folder,
+        )
     loaded = ca.external(function.name(), str(library))
     if timings is not None:
         timings.update(
