@@ -197,3 +197,22 @@ def test_each_compile_is_logged_once_and_a_cache_hit_is_silent(caplog, tmp_path)
     assert len(records) == 1
     assert "compiled logged_once" in records[0].getMessage()
     assert str(tmp_path) in records[0].getMessage()
+
+
+def test_the_cli_shows_compiles_on_stderr_and_keeps_stdout_clean(capsys, tmp_path):
+    """``rotoropt fly ... --json`` on a cold cache: the compile lines go to stderr, named by
+    the command, so stdout stays one JSON object; after the command the logger is as
+    before (no handler, level unset)."""
+    import logging
+
+    from rotoropt.cli import _compiles_reported
+
+    x = ca.SX.sym("x")
+    logger = logging.getLogger("rotoropt.codegen")
+    before = (list(logger.handlers), logger.level)
+    with _compiles_reported("fly"):
+        _codegen.compile_function(ca.Function("cli_shown", [x], [x**3]), directory=tmp_path)
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert captured.err.startswith("rotoropt fly: compiled cli_shown (")
+    assert (list(logger.handlers), logger.level) == before

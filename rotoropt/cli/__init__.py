@@ -9,9 +9,11 @@ python-control, matplotlib): each command imports what it needs when it runs, so
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 
 from rotoropt.cli import _analysis, _compare, _export, _fly, _identify, _tune, _vehicle
 from rotoropt.errors import CompileError, SimulationError, TrajectoryError
@@ -38,6 +40,23 @@ def _one_line(error: BaseException) -> str:
     return text
 
 
+@contextmanager
+def _compiles_reported(command: str) -> Iterator[None]:
+    """Show each C compile on stderr while the command runs (its first run can spend tens
+    of seconds in gcc); stdout stays the command's own output, e.g. one JSON object."""
+    logger = logging.getLogger("rotoropt.codegen")
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter(f"rotoropt {command}: %(message)s"))
+    level = logger.level
+    logger.addHandler(handler)
+    logger.setLevel(logging.INFO)
+    try:
+        yield
+    finally:
+        logger.removeHandler(handler)
+        logger.setLevel(level)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status.
 
@@ -52,7 +71,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"rotoropt {args.command}: warning: {message}", file=sys.stderr)
 
     try:
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), _compiles_reported(args.command):
             warnings.showwarning = one_line_warning  # no file:line and source echo
             return int(args.run(args) or 0)
     except KeyboardInterrupt:
