@@ -299,14 +299,16 @@ def test_drag_feedforward_tracks_circles_as_shipped(name, radius, period, durati
 def test_tilt_limit_holds_on_a_figure_eight_beyond_reach():
     """A 1.5 m figure-eight in 3 s asks for more than 35 deg. The attitude set point never
     asks for more than the combined-tilt limit (to rounding), and the flight stays within
-    1.5 deg of it: the jerk feed-forward is carried through the limit (before, it drove the
-    Crazyflie to 41.6 deg; 36.3 deg now, the rest is the attitude loop's tracking lag)."""
+    0.5 deg of it: the jerk feed-forward is carried through the limit and the tilt brake
+    (pid/_tilt_guard.py) stops the attitude loop's overshoot. Measured peak 35.15 deg; the
+    brake's model leaves out the rate integrator, which overshoots its rate limit on this
+    sweep (without the brake: 36.2 deg)."""
     flight = rotoropt.fly("crazyflie", rotoropt.references.figure_eight(1.5, 3.0), duration=8.0)
     limit = default_gains(rotoropt.Model(rotoropt.load_vehicle("crazyflie")))["max_tilt"]
     att = flight.internals["attitude_ref"]
     assert np.max(np.arccos(np.cos(att[:, 0]) * np.cos(att[:, 1]))) <= limit + 1e-9
     tilt = np.arccos(np.cos(flight["phi"]) * np.cos(flight["theta"]))
-    assert limit - 0.01 < np.max(tilt) < limit + math.radians(1.5)
+    assert limit - 0.01 < np.max(tilt) < limit + math.radians(0.5)
 
 
 def test_batch_rejects_mixed_rotor_inertia(models):
