@@ -59,11 +59,12 @@ def initial_nodes(shooting: Shooting, z0: np.ndarray, fallback: np.ndarray) -> n
     """(K, nx) logged signals at each segment start, ``fallback`` (nx,) where not logged;
     unlogged rotor speeds simulated along the log through the motor model at ``z0``."""
     nodes = np.where(shooting.mask > 0, shooting.data, fallback[None, :])
+    q0 = shooting.fittable(z0)
     if shooting.chained_speeds:
         x = nodes[0].copy()
         for j in range(shooting.time.size - 1):
             x[:N_BODY_STATES] = nodes[j, :N_BODY_STATES]
-            x = np.asarray(shooting.step(x, shooting.inputs[j], z0)).ravel()
+            x = np.asarray(shooting.step(x, shooting.inputs[j], q0)).ravel()
             nodes[j + 1, N_BODY_STATES:-3] = x[N_BODY_STATES:-3]
     return nodes[shooting.starts]
 
@@ -90,11 +91,13 @@ def propagate(shooting: Shooting, nodes: np.ndarray, z: np.ndarray, *, sensitivi
         if lag == shooting.samples - 1 or not np.any(index + 1 < N):
             break
         steps = np.minimum(index, N - 2)  # segments that ended step on harmlessly
-        out = function(x.T, shooting.inputs[steps].T, z)  # views of reused buffers
+        q, seeds = shooting.fittable(z), shooting.seeds
+        arguments = (x.T, shooting.inputs[steps].T, q) + ((seeds,) if sensitivities else ())
+        out = function(*arguments)  # views of reused buffers
         x = out[0].T.copy()
         if sensitivities:
             a = np.asarray(out[1]).reshape(nx, K, nx).transpose(1, 0, 2)
-            b = np.asarray(out[2]).reshape(nx, K, m).transpose(1, 0, 2)
+            b = np.asarray(out[2]).reshape(nx, K, -1)[:, :, :m].transpose(1, 0, 2)
             sx, sz = a @ sx, a @ sz + b
     return states, ds, dz
 

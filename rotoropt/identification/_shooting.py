@@ -4,7 +4,12 @@ The state at every log sample is a node. One RK4 step over the sample interval, 
 the model's parametric dynamics (:attr:`Model.dynamics_param` with the rotors'
 acceleration reaction, or :attr:`Model.dynamics_motors_param` when logged voltages drive
 the rotors), links each node to the next, at the parameter vector
-``p = fixed + matrix @ (scale * z)`` (:mod:`._unknowns`). The log is cut into segments of
+``p = fixed + matrix @ (scale * z)`` (:mod:`._unknowns`). The compiled step Functions take
+every fittable entry of ``p`` (:func:`fittable_entries`) as an input and the sensitivity
+``d x_next / dz`` as forward derivatives along seed directions that are an input too (the
+columns of ``matrix * scale``, zero-padded to a multiple of :data:`SEEDS`): one library
+then serves every fit set and every starting value of a vehicle at a sample interval,
+where baking the fit set into the C took one gcc run per fit set. The log is cut into segments of
 ``M`` samples; each segment is a short simulation from its own free first node, which
 also holds the segment's wind (:data:`WIND_NAMES`). Nothing here is physics: every
 derivative is the model's, and CasADi gives the exact ones.
@@ -25,9 +30,14 @@ from rotoropt.model._model import Model
 from rotoropt.physics._rigid_body import N_BODY_STATES, STATE_NAMES
 
 from ._log import FlightLog
-from ._unknowns import Unknowns
+from ._unknowns import Unknowns, fittable_entries
 
-__all__ = ["WIND_NAMES", "Shooting", "shooting"]
+__all__ = ["SEEDS", "WIND_NAMES", "Shooting", "shooting"]
+
+#: Seed directions come in blocks of this many: the default fit set (kT, kQ and the inertia
+#: diagonal) is 5, and a smaller one padded to 5 costs at most 4 more of the ~20 forward
+#: directions of a step Jacobian, cheaper than compiling another library (1-2 min of gcc).
+SEEDS = 5
 
 WIND_NAMES = ("wind_n", "wind_e", "wind_d")
 """The last three states: a constant wind (NED m/s) per segment, estimated with its node.
@@ -44,9 +54,10 @@ class Shooting:
     signal_names: tuple[str, ...]
     """Names of the ``nx`` states compared with the log."""
     step: ca.Function
-    """``(x[nx], u[nu], z[m]) -> x_next[nx]``, one step over the sample interval."""
+    """``(x[nx], u[nu], q[nq]) -> x_next[nx]``, one step over the sample interval at the
+    fittable entries ``q`` of ``p`` (:meth:`fittable`)."""
     step_jacobian: ca.Function
-    """``(x, u, z) -> (x_next, d x_next / dx, d x_next / dz)``."""
+    """``(x, u, q, seeds[nq, S]) -> (x_next, d x_next / dx, d x_next / dq @ seeds)``."""
     batch_step: BoundFunction
     """:attr:`step` mapped over the K segments (compiled when possible)."""
     batch_jacobian: BoundFunction
@@ -61,6 +72,16 @@ class Shooting:
     """(N,) s."""
     samples: int
     """M, samples per segment."""
+    entries: np.ndarray
+    """(nq,) indices into ``p`` of :attr:`step`'s input ``q``."""
+    fixed: np.ndarray
+    """(nq,) ``q`` where ``z = 0``."""
+    seeds: np.ndarray
+    """(nq, S) ``d q / dz``, zero columns beyond the ``m`` unknowns."""
+
+    def fittable(self, z: np.ndarray) -> np.ndarray:
+        """(nq,) the step Functions' parameter input ``q`` at the scaled unknowns ``z``."""
+        return self.fixed + self.seeds[:, : np.size(z)] @ np.asarray(z, dtype=float)
 
     @property
     def starts(self) -> np.ndarray:
@@ -95,7 +116,8 @@ def motor_substeps(model: Model, dt: float) -> int:
 
 
 def _step(model: Model, dt: float, motors: bool, z, p) -> ca.Function:
-    """One RK4 step ``(x, u, z) -> x_next`` of the model at ``p(z)``: voltages ``u`` held
+    """One RK4 step ``(x, u, z) -> x_next`` of the model at ``p(z)`` (``z`` the symbols
+    ``p`` is made of): voltages ``u`` held
     over the step, or the rotors at the interval's mean speed ``u[:n]`` changing at the
     rate ``u[n:]``. The state ends with the wind (NED m/s), constant over a segment."""
     n = model.n_rotors
@@ -181,16 +203,26 @@ def shooting(
 ) -> Shooting:
     """Build the step Functions for ``log`` cut into segments of ``samples`` samples."""
     n, m = model.n_rotors, len(unknowns)
-    z = ca.SX.sym("z", m)
-    p = ca.DM(unknowns.fixed) + ca.DM(unknowns.matrix) @ (ca.DM(unknowns.scale) * z)
-    step = _step(model, log.dt, motors, z, p)
+    entries = fittable_entries(model.parameters)
+    q = ca.SX.sym("q", entries.size)
+    # The known, never-fitted entries (geometry, gravity, air) stay constants in the C.
+    p = ca.SX(ca.DM(model.parameters.values))
+    for k, i in enumerate(entries):
+        p[int(i)] = q[k]
+    step = _step(model, log.dt, motors, q, p)
     x, u = (ca.SX.sym(step.name_in(k), step.sparsity_in(k)) for k in range(2))
-    x_next = step(x, u, z)
+    seeds = ca.SX.sym("seeds", entries.size, SEEDS * max(1, -(-m // SEEDS)))
+    x_next = step(x, u, q)
     jacobian = ca.Function(
         "step_jacobian",
-        [x, u, z],
-        [x_next, ca.densify(ca.jacobian(x_next, x)), ca.densify(ca.jacobian(x_next, z))],
+        [x, u, q, seeds],
+        [x_next, ca.densify(ca.jacobian(x_next, x)), ca.densify(ca.jtimes(x_next, q, seeds))],
     )
+    directions = (unknowns.matrix * unknowns.scale[None, :])[entries]
+    if np.any((unknowns.matrix != 0).sum(axis=0) > (directions != 0).sum(axis=0)):
+        raise AssertionError("an unknown drives an entry of p outside fittable_entries")
+    seed_values = np.zeros((entries.size, seeds.shape[1]))
+    seed_values[:, :m] = directions
     if log.time.size < samples:
         raise ValueError(
             f"{log.source}: {log.time.size} samples are fewer than one segment of {samples}"
@@ -220,4 +252,7 @@ def shooting(
         mask=mask,
         time=log.time,
         samples=samples,
+        entries=entries,
+        fixed=unknowns.fixed[entries],
+        seeds=seed_values,
     )

@@ -27,7 +27,7 @@ import numpy as np
 
 from rotoropt.model._parameters import ParameterLayout
 
-__all__ = ["FITTABLE", "Unknowns", "unknowns"]
+__all__ = ["FITTABLE", "Unknowns", "fittable_entries", "unknowns"]
 
 _PER_ROTOR = ("k_thrust", "k_torque", "k_e", "resistance", "k_df", "rotor_inertia")
 _GROUPS = {
@@ -73,6 +73,16 @@ class Unknowns:
     def parameter_vector(self, theta) -> np.ndarray:
         """The full ``p`` (len(p),) for unknowns ``theta`` (m,)."""
         return self.fixed + self.matrix @ np.asarray(theta, dtype=float)
+
+
+def fittable_entries(layout: ParameterLayout) -> np.ndarray:
+    """Indices into ``p`` of every entry some fit can free (the per-rotor constants with
+    ``k_tau``, which follows ``k_e``; inertia, mass, drag): the inputs of the shared step
+    Functions of :mod:`._shooting`, every other entry a constant in them."""
+    per_rotor = (*_PER_ROTOR, "k_tau")
+    return np.array(
+        [i for i, name in enumerate(layout.names) if name.split("[")[0] in (*per_rotor, *_SINGLE)]
+    )
 
 
 def _expand(name: str, n: int, layout: ParameterLayout) -> list[tuple[str, tuple[str, ...]]]:
