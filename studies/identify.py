@@ -5,7 +5,7 @@
 Flies the hummingbird preset (as shipped, drag included) along the multisine excitation
 of :func:`rotoropt.identification.excitation` through a mean wind with Dryden
 turbulence, the PID seeing noisy states; logs it at 100 Hz as a logger would (states
-sampled with white sensor noise added, rotor speeds as interval means), predicts the
+sampled with white sensor noise added, rotor speeds as interval root mean squares), predicts the
 standard errors before flying (Fisher information), fits kT, kQ and the inertia
 diagonal from a start 5-10 % off, and compares the fit with the truth. Writes
 ``identification.md``, ``identification.json`` and ``figures/identification_residuals.png``
@@ -35,6 +35,10 @@ from rotoropt._util.output import atomic_write_text, study_folder
 SHORT_OUT = "identification-short"
 VEHICLE = "hummingbird"
 FIT = ("k_thrust", "k_torque", "inertia")
+FIT_NAMES = ("k_thrust", "k_torque", "I_xx", "I_yy", "I_zz")
+#: More flights of the --full setting, other turbulence and noise: how often the 95 %
+#: intervals cover the truth (seed 3 is the table's flight).
+COVERAGE_SEEDS = (3, 4, 5, 6, 7, 8)
 NOISE = rotoropt.disturbances.SensorNoise(position=0.01, velocity=0.02, attitude=0.005, rates=0.01)
 Z95 = 1.959963984540054
 
@@ -77,18 +81,21 @@ def truth(vehicle: rotoropt.Vehicle) -> np.ndarray:
     )  # fmt: skip
 
 
-def run(duration: float, seed: int = 3) -> tuple[dict, object]:
+def run(duration: float, seed: int = 3, expected: bool = True) -> tuple[dict, object]:
     vehicle = rotoropt.load_vehicle(VEHICLE)
     reference = ident.excitation(vehicle, duration=duration)
-    progress(f"expected errors of a {duration:g} s excitation flight (Fisher information)")
-    expected = ident.expected_errors(vehicle, reference, FIT, duration=duration, noise=NOISE)
+    if expected:
+        progress(f"expected errors of a {duration:g} s excitation flight (Fisher information)")
+        expected = ident.expected_errors(vehicle, reference, FIT, duration=duration, noise=NOISE)
+    else:
+        expected = dict.fromkeys(FIT_NAMES, math.nan)
     disturbances = rotoropt.disturbances.Disturbances(
         wind=(2.0, 0.0, 0.0),
         turbulence=rotoropt.disturbances.Turbulence(sigma=0.5),
         noise=NOISE,
         seed=seed,
     )
-    progress("flying")
+    progress(f"flying (seed {seed})")
     flight = rotoropt.fly(vehicle, reference, duration=duration, disturbances=disturbances)
     log = ident.log_from_flight(flight, rate=100.0, source=f"{VEHICLE} excitation flight")
     rng = np.random.default_rng(seed + 1)
@@ -228,26 +235,39 @@ continuous acceleration, which reacts on the yaw axis through the rotor inertia.
 
 What interval means cannot carry is the speed's variation inside an interval. Thrust and
 torque go with the square of the speed, and the mean square exceeds the square of the
-mean by the variance. When the controller answers sensor noise at 1 kHz, the rotor speeds
-of rotoropt's flight jitter by 7 % of their value inside each 10 ms interval (measured on
-a 10 s excitation flight with the study's noise), their mean square 1 % above the square
-of their mean. The yaw-rate residual is the largest: the rotors' angular momentum follows
-their speed at each instant, which the interval means do not hold either. Voltages
-averaged over an interval misstate a motor whose speed loop is faster than the log: fit
-motor constants from logs well above the speed loop's bandwidth.
+mean by the variance. When the controller answers sensor noise and turbulence at 1 kHz,
+the rotor speeds of rotoropt's flight jitter inside each 10 ms interval, and in the study's
+60 s flight below their mean square is 0.6 % above the square of their mean on average.
+Speeds sampled at instants (a simulator's: `log_from_flight`, rotoropt's CSV,
+`speeds = "instants"`) therefore become each interval's **root mean square** (from the
+integral of the linear interpolant of their squares), whose square is the interval's
+mean thrust per kT. Held speeds (ESC telemetry) carry only the mean: a fit from them
+keeps a bias of the order of that variance (below). The yaw-rate residual stays the
+largest: the rotors' angular momentum follows their speed at each instant, which no
+interval value holds; it alternates from sample to sample (lag-1 autocorrelation -0.3)
+and the sandwich below counts it. Voltages averaged over an interval misstate a motor
+whose speed loop is faster than the log: fit motor constants from logs well above the
+speed loop's bandwidth.
 
-**Turbulence biases the fit (open).** In the study's flight below, the estimates of kT and
-the inertia land above the truth by a few tenths of a percent for every seed tried (seeds
-3-8: I_xx +0.25 to +0.62 %, outside its interval each time; I_zz outside for 4 of the 6,
-kT for 4, I_yy for 2, kQ for 1; every error below 1.5 % and every interval below 2 %).
-That is a bias, not scatter: widening the sandwich over more neighbouring segments
-(Newey-West, 0 to 16 lags) changes the intervals by less than 15 %. Its cause is not yet
-established. The rotor-speed jitter above is one candidate, but the same turbulent flight
-with a noise-free controller is biased more (20 s: kT +1.7 %, I_xx +1.8 %, I_zz +3.3 %,
-with white residuals), which points at the per-segment constant wind, through which the
-fit trades the unmeasured gusts against the parameters. Until that is resolved the
-intervals in turbulence are not a guarantee; in calm air (the rotorpy log below) they
-cover.
+**What biased the fit in turbulence.** With interval means, the study's estimates of kT
+and the inertia landed above the truth in every seed tried (seeds 3-8: I_xx +0.25 to
++0.62 %, outside its 95 % interval each time). Measured on the study's flight (seed 3,
+60 s) and on 20 s variants of it:
+
+* *Not the wind model.* A wind linear in time over each segment (six nuisance states per
+  segment instead of three) left the errors as they were (I_xx +0.42 % both ways), and
+  in calm air, with a noise-free controller, the fit was biased as much as in turbulence
+  (20 s: kT +1.1 % calm, +1.5 % in turbulence).
+* *Not the noise, nor the covariance.* A noiseless log of the noise-free flight, fitted
+  with the weights of the noisy one, gave kT +1.8 %, kQ -4.0 %, I_zz +2.4 %: a model
+  error that the noise level only weighs. Logged at 400 Hz instead of 100 Hz, the same
+  errors fell 25-fold (kT +0.07 %). The residuals are close to white (lag-1
+  autocorrelation within +-0.1 for every signal but the yaw rate), and the Newey-West
+  bandwidth (0 to 16 neighbouring segments) moved the intervals by less than 15 %.
+* *The speeds' mean square.* The same noisy turbulent flight logged with interval root
+  mean squares instead of means took I_xx from +0.42 % to -0.19 % and kT from +0.20 %
+  to -0.06 %, every parameter inside its interval; the table of seeds below is with
+  root mean squares.
 
 ## Experiment design
 
@@ -264,10 +284,7 @@ rotor-speed approximation, so the fit's robust errors come out 1.5-3 times large
 """
 
 
-TURBULENT = (
-    "Turbulence biases the estimates by this much (see Logs: the cause is open); the "
-    "robust errors cover noise and correlated residuals, not a bias."
-)
+TURBULENT = "In a 95 % interval that happens 1 time in 20; the coverage over seeds is below."
 CALM = (
     "The rotors' speeds reduced to interval means (see Logs) leave a bias of this size; "
     "rotorpy's own integrator and controller add nothing the fit could absorb."
@@ -306,8 +323,9 @@ Vehicle `{summary["vehicle"]}` as shipped (drag included), {summary["duration_s"
 0.5 m/s, the PID fed noisy states; logged at {summary["rate_hz"]:g} Hz ({summary["samples"]}
 samples) with white sensor noise (std {summary["noise_std"][0]} m, {summary["noise_std"][3]}
 m/s, {summary["noise_std"][6]} rad, {summary["noise_std"][9]} rad/s) and rotor speeds as
-interval means. Start: kT +5 %, kQ -5 %, inertia -10 %. Half-widths of the 95 % intervals
-in % of the value: robust (reported), Gauss-Newton, and expected before flying.
+interval root mean squares. Start: kT +5 %, kQ -5 %, inertia -10 %. Half-widths of the
+95 % intervals in % of the value: robust (reported), Gauss-Newton, and expected before
+flying.
 
 | parameter | true | fitted | error % | robust | Gauss-Newton | expected | true inside 95 %? |
 |---|---|---|---|---|---|---|---|
@@ -324,7 +342,42 @@ on {summary["cpus"]} x {summary["cpu"]} (1-min
 load average {summary["load_average_1min"]:.1f} on a machine shared with other jobs),
 including the C compilation of the step Jacobian when it is not cached.
 """
+        + coverage_page(summary.get("coverage", []))
     )
+
+
+def coverage_page(runs: list[dict]) -> str:
+    """The seeds' errors in units of their 95 % half-widths, and the count inside."""
+    if not runs:
+        return ""
+    names = [r["parameter"] for r in runs[0]["parameters"]]
+    lines = [
+        f"| {run['seed']} | "
+        + " | ".join(
+            f"{r['error_percent']:+.2f} / {r['ci95_half_percent']:.2f}" for r in run["parameters"]
+        )
+        + f" | {sum(r['true_inside_ci95'] for r in run['parameters'])} of {len(names)} |"
+        for run in runs
+    ]
+    inside = sum(r["true_inside_ci95"] for run in runs for r in run["parameters"])
+    total = len(runs) * len(names)
+    widest = max(r["ci95_half_percent"] for run in runs for r in run["parameters"])
+    from scipy.stats import binom
+
+    low = int(binom.ppf(0.025, total, 0.95))
+    return f"""
+Coverage: the same setting over {len(runs)} turbulence and noise seeds. Each cell is the
+error and the robust 95 % half-width, both in % of the true value.
+
+| seed | {" | ".join(names)} | inside |
+|---|{"---|" * len(names)}---|
+{chr(10).join(lines)}
+
+{inside} of {total} intervals hold the true value; a 95 % interval holds it
+{0.95 * total:.1f} times in {total} on average, and {low} or more in 97.5 % of such sets
+(binomial). The widest half-width is {widest:.2f} %. The seeds share one excitation and
+one start, so their errors are not independent of the excitation's own bias.
+"""
 
 
 ROTORPY_LOG = Path(__file__).parents[1] / "tests" / "data" / "rotorpy_hummingbird.csv"
@@ -395,6 +448,11 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     folder = study_folder(args.out, args.full, SHORT_OUT)
     summary, result = run(60.0 if args.full else 10.0)
+    if args.full:
+        summary["coverage"] = [{"seed": 3, "parameters": summary["parameters"]}]
+        for seed in COVERAGE_SEEDS[1:]:
+            extra, _ = run(60.0, seed=seed, expected=False)
+            summary["coverage"].append({"seed": seed, "parameters": extra["parameters"]})
     progress("fitting the rotorpy log")
     summary["rotorpy"] = rotorpy_rows()
     (folder / "figures").mkdir(parents=True, exist_ok=True)
