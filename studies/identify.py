@@ -5,7 +5,7 @@
 Flies the hummingbird preset (as shipped, drag included) along the multisine excitation
 of :func:`rotoropt.identification.excitation` through a mean wind with Dryden
 turbulence, the PID seeing noisy states; logs it at 100 Hz as a logger would (states
-sampled with white sensor noise added, rotor speeds as interval root mean squares), predicts the
+sampled with white sensor noise added, rotor speeds as interval means), predicts the
 standard errors before flying (Fisher information), fits kT, kQ and the inertia
 diagonal from a start 5-10 % off, and compares the fit with the truth. Writes
 ``identification.md``, ``identification.json`` and ``figures/identification_residuals.png``
@@ -236,38 +236,44 @@ continuous acceleration, which reacts on the yaw axis through the rotor inertia.
 What interval means cannot carry is the speed's variation inside an interval. Thrust and
 torque go with the square of the speed, and the mean square exceeds the square of the
 mean by the variance. When the controller answers sensor noise and turbulence at 1 kHz,
-the rotor speeds of rotoropt's flight jitter inside each 10 ms interval, and in the study's
+the rotor speeds of rotoropt's flight jitter inside each 10 ms interval: in the study's
 60 s flight below their mean square is 0.6 % above the square of their mean on average.
-Speeds sampled at instants (a simulator's: `log_from_flight`, rotoropt's CSV,
-`speeds = "instants"`) therefore become each interval's **root mean square** (from the
-integral of the linear interpolant of their squares), whose square is the interval's
-mean thrust per kT. Held speeds (ESC telemetry) carry only the mean: a fit from them
-keeps a bias of the order of that variance (below). The yaw-rate residual stays the
-largest: the rotors' angular momentum follows their speed at each instant, which no
-interval value holds; it alternates from sample to sample (lag-1 autocorrelation -0.3)
-and the sandwich below counts it. Voltages averaged over an interval misstate a motor
-whose speed loop is faster than the log: fit motor constants from logs well above the
-speed loop's bandwidth.
+The yaw-rate residual is the largest: the rotors' angular momentum follows their speed
+at each instant, which the interval means do not hold either; it alternates from sample
+to sample (lag-1 autocorrelation -0.3). Voltages averaged over an interval misstate a
+motor whose speed loop is faster than the log: fit motor constants from logs well above
+the speed loop's bandwidth.
 
-**What biased the fit in turbulence.** With interval means, the study's estimates of kT
-and the inertia landed above the truth in every seed tried (seeds 3-8: I_xx +0.25 to
-+0.62 %, outside its 95 % interval each time). Measured on the study's flight (seed 3,
-60 s) and on 20 s variants of it:
+**What biases the fit in turbulence (measured; not yet fixed).** The estimates of kT and
+the inertia land above the truth in most seeds (coverage table below). Measured on the
+study's flight (seed 3, 60 s) and on 20 s variants of it:
 
 * *Not the wind model.* A wind linear in time over each segment (six nuisance states per
   segment instead of three) left the errors as they were (I_xx +0.42 % both ways), and
-  in calm air, with a noise-free controller, the fit was biased as much as in turbulence
-  (20 s: kT +1.1 % calm, +1.5 % in turbulence).
-* *Not the noise, nor the covariance.* A noiseless log of the noise-free flight, fitted
-  with the weights of the noisy one, gave kT +1.8 %, kQ -4.0 %, I_zz +2.4 %: a model
-  error that the noise level only weighs. Logged at 400 Hz instead of 100 Hz, the same
-  errors fell 25-fold (kT +0.07 %). The residuals are close to white (lag-1
+  in calm air, with a noise-free controller, the fit was biased nearly as much as in
+  turbulence (20 s: kT +1.1 % calm, +1.5 % in turbulence). Segments of 0.1-1 s do not
+  remove it either (20 s, turbulence: kT +0.5 to +1.3 %).
+* *Not the noise, nor the covariance.* A noiseless log of the calm noise-free flight,
+  fitted with the weights of a noisy one, gave kT +1.8 %, kQ -4.0 %, I_zz +2.4 %: a
+  deterministic model error that the noise level only weighs (weighted by its own
+  residuals the same log gives the truth to 0.13 %). Logged at 400 Hz instead of 100 Hz
+  the same errors fell 25-fold (kT +0.07 %). The residuals are close to white (lag-1
   autocorrelation within +-0.1 for every signal but the yaw rate), and the Newey-West
-  bandwidth (0 to 16 neighbouring segments) moved the intervals by less than 15 %.
-* *The speeds' mean square.* The same noisy turbulent flight logged with interval root
-  mean squares instead of means took I_xx from +0.42 % to -0.19 % and kT from +0.20 %
-  to -0.06 %, every parameter inside its interval; the table of seeds below is with
-  root mean squares.
+  bandwidth (0 to 16 neighbouring segments) moves the intervals by less than 15 %: the
+  sandwich is not too narrow for the scatter, the estimates are shifted.
+* *The speeds' variation inside an interval.* The same noisy turbulent flight logged with
+  interval root mean squares instead of means took I_xx from +0.42 % to -0.19 % and kT
+  from +0.20 % to -0.06 %, all five inside their intervals. That is not a fix: another
+  seed (6) still missed on the yaw axis (kQ -1.7 %, against +-0.97 %), and the terms
+  linear in the speed (rotor drag, the rotors' momentum) want the mean: on a noise-free
+  flight root mean squares moved the fitted rotor drag from +0.005 % to +1.2 %. A log
+  that carries both the mean and the mean square of each rotor's speed, the model's
+  quadratic terms fed the one and its linear terms the other, is the remedy this points
+  to; ESC telemetry carries only the mean.
+
+Until then the intervals in turbulence with a jittering speed loop are not a guarantee
+(every error stays below 2 %); in calm air, from a log whose speeds do not jitter inside
+an interval (the rotorpy log below), they cover.
 
 ## Experiment design
 
@@ -323,7 +329,7 @@ Vehicle `{summary["vehicle"]}` as shipped (drag included), {summary["duration_s"
 0.5 m/s, the PID fed noisy states; logged at {summary["rate_hz"]:g} Hz ({summary["samples"]}
 samples) with white sensor noise (std {summary["noise_std"][0]} m, {summary["noise_std"][3]}
 m/s, {summary["noise_std"][6]} rad, {summary["noise_std"][9]} rad/s) and rotor speeds as
-interval root mean squares. Start: kT +5 %, kQ -5 %, inertia -10 %. Half-widths of the
+interval means. Start: kT +5 %, kQ -5 %, inertia -10 %. Half-widths of the
 95 % intervals in % of the value: robust (reported), Gauss-Newton, and expected before
 flying.
 

@@ -135,22 +135,6 @@ def test_resample_aligns_topics_exactly():
     np.testing.assert_allclose(log.voltage[:-1], 0.5, atol=1e-9)  # half of each 10 ms is 1
 
 
-def test_speeds_at_instants_keep_the_intervals_mean_square():
-    # A 200 Hz ripple of amplitude b on a speed a, sampled at 1 kHz: two whole periods in
-    # every 10 ms interval, so the interval mean is a and the mean square a^2 + b^2 / 2
-    # (the trapezoid over whole periods of sin^2, 5 samples each, is exact). Thrust goes
-    # with the square: a simulator's speeds (instants) must keep the mean square, ESC
-    # counts (held) can only give the mean.
-    a, b = 500.0, 40.0
-    t = np.arange(0.0, 1.0001, 0.001)
-    speed = np.tile((a + b * np.sin(2 * np.pi * 200.0 * t))[:, None], (1, 4))
-    common = dict(rate=100.0, state_time=t, state=np.zeros((t.size, 12)), speed_time=t)
-    instants = resample(**common, rotor_speed=speed, speed_held=False)
-    held = resample(**common, rotor_speed=speed, speed_held=True)
-    np.testing.assert_allclose(instants.rotor_speed[:-1] ** 2, a**2 + b**2 / 2, rtol=1e-12)
-    np.testing.assert_allclose(held.rotor_speed[:-1], a, rtol=1e-12)
-
-
 def test_flight_log_refuses_bad_input():
     t = np.arange(10) * 0.01
     with pytest.raises(ValueError, match="neither rotor speeds nor motor voltages"):

@@ -65,9 +65,6 @@ class FlightLog:
         ``[time[k], time[k+1])``, as ESC telemetry counts commutations over an interval.
         (Instantaneous samples of a speed loop's ripple alias: at 100 Hz a rotoropt
         flight's sampled speeds bias the fitted inertia by 4 %; the means do not.)
-        :func:`resample` of speeds sampled at instants (a simulator's) gives the root mean
-        square instead, whose square is the interval's mean thrust and torque per ``kT``,
-        ``kQ``; see :func:`resample`.
     voltage : (N, n) array or None
         Motor voltages (V) held over each sample interval. With voltages and no rotor
         speeds, the speeds are estimated through the motor model.
@@ -195,12 +192,6 @@ def _sample_mean(time: np.ndarray, t: np.ndarray, values: np.ndarray) -> np.ndar
     return np.diff(integral, axis=0, append=integral[-1:] + values[-1] * step) / step
 
 
-def _sample_rms(time: np.ndarray, t: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """Root mean square over each new interval of a continuous signal sampled at instants
-    ``t`` (:func:`_sample_mean` of its square)."""
-    return np.sqrt(_sample_mean(time, t, np.square(np.asarray(values, dtype=float))))
-
-
 def resample(
     *,
     rate: float,
@@ -218,14 +209,6 @@ def resample(
     States (samples at instants) are interpolated linearly; rotor speeds and voltages
     are averaged over each new interval (see :class:`FlightLog`). The grid spans
     the times where every given signal has data.
-
-    Rotor speeds sampled at instants (``speed_held=False``) become each interval's root
-    mean square: thrust and torque go with the square of the speed, and a speed loop
-    that answers sensor noise and turbulence jitters the speeds inside every interval of
-    a 100 Hz log, so the square of their mean falls short of their mean square (by 0.6 %
-    on average in ``studies/identify.py``'s flight). The fit, given means, raised kT and
-    the inertia to make up for it, by 1-2 standard errors in every seed tried
-    (docs/identification.md). Held speeds (ESC telemetry) carry only the mean.
 
     Parameters
     ----------
@@ -256,7 +239,7 @@ def resample(
         _interpolate(grid, spans[0], state),
         None
         if rotor_speed is None
-        else (_block_mean if speed_held else _sample_rms)(grid, spans[1], rotor_speed),
+        else (_block_mean if speed_held else _sample_mean)(grid, spans[1], rotor_speed),
         None if voltage is None else _block_mean(grid, np.asarray(voltage_time), voltage),
         source,
     )

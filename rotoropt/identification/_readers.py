@@ -60,9 +60,8 @@ _GROUPS = {
 def log_from_flight(result, *, rate: float = 100.0, source: str | None = None) -> FlightLog:
     """A :class:`FlightLog` of a :class:`~rotoropt.FlightResult` at ``rate`` Hz.
 
-    States are sampled; rotor speeds (the simulator's states at instants) become each new
-    interval's root mean square, from the integral of the linear interpolant of their
-    squares (see :func:`resample`), voltages (held
+    States are sampled; rotor speeds (the simulator's states at instants) are averaged
+    over each new interval as the integral of their linear interpolant, voltages (held
     between physics steps) as held signals. The states are the true plant states: add
     sensor noise to the log for a realistic test (as ``studies/identify.py`` does).
     """
