@@ -39,11 +39,10 @@ import numpy as np
 
 from rotoropt._util.codegen import compile_function, compiler
 from rotoropt.model._model import Model
-from rotoropt.physics._rigid_body import N_BODY_STATES
 from rotoropt.pid._gains import GAIN_NAMES, PidGains
-from rotoropt.pid._law import state_slices
 from rotoropt.sim._closed_loop import ClosedLoop
 from rotoropt.tuning._flights import DATA_NAMES, scenario_data
+from rotoropt.tuning._period import ACCUMULATED, RHO, period_cost
 from rotoropt.tuning._scenarios import (
     Scenario,
     default_scenarios,
@@ -53,93 +52,12 @@ from rotoropt.tuning._scenarios import (
 __all__ = ["Scenario", "TuningObjective", "build_objective", "default_scenarios", "dispersions"]
 # Scenario, default_scenarios and dispersions live in _tuning_scenarios (re-exported).
 
-_EPS = 1e-3
-_RHO = 50.0
-_HEADROOM = 0.02
 TERMS = 4
 """Cost terms: tracking, effort, smoothness, saturation."""
 DEFAULT_TERM_WEIGHTS = (1.0, 1.0, 0.05, 1.0)
-# -O1 keeps the cold compile of the large libraries (the unrolled loop and its reverse
-# sweep) short: ~18 s for the 5 s scenarios, docs/tuning.md.
+# -O1 keeps the cold compile of the period and its reverse sweep short (0.66 MB of C,
+# docs/tuning.md, "Speed").
 _FLAGS = ("-O1", "-ffp-contract=off", "-shared", "-fPIC")
-
-
-def _step_terms(loop: ClosedLoop, k: int, column, command, speed, previous, ref, scale, limits):
-    """The cost terms of physics step ``k`` of a period: squared tracking error ``e2``
-    (position over ``scale[0]``, wrapped yaw over ``scale[1]``), effort, smoothness and the
-    headroom / tilt excesses (``limits``: hover fraction, idle, ``1 - cos(max_tilt)``)."""
-    hover_fraction, idle, tilt_cos_limit = limits
-    # The reference row is the one at the period's start; within the period the reference
-    # moves on with its velocity and acceleration (and yaw rate), so a moving reference is
-    # not charged its own motion (exact for steps, O(jerk tau^3) else).
-    tau = (k + 1) * loop.dt
-    target = ref[0:3] + tau * ref[3:6] + 0.5 * tau**2 * ref[6:9]
-    position_error = ca.sumsqr(column[0:3] - target) / scale[0] ** 2
-    yaw_target = ref[9] + tau * ref[10]
-    yaw_error = ca.atan2(ca.sin(yaw_target - column[8]), ca.cos(yaw_target - column[8]))
-    e2 = position_error + (yaw_error / scale[1]) ** 2
-    effort = ca.sumsqr(speed - hover_fraction) * loop.dt
-    smooth = ca.sumsqr(command - previous)
-    tilt = (1 - ca.cos(column[6]) * ca.cos(column[7])) / tilt_cos_limit - 1
-    excess = ca.vertcat(command - (1 - _HEADROOM), (idle + _HEADROOM) - command, tilt)
-    return e2, effort, smooth, excess
-
-
-def _tracking(objective: str, t, e2, start, dt):
-    """ITAE or ISE increment of one step at time ``t`` (0 before the tracking ``start``)."""
-    counted = t - start > -1e-9 * dt
-    if objective == "itae":
-        return counted * ca.fmax(t - start, 0) * ca.sqrt(e2 + _EPS**2) * dt
-    return counted * e2 * dt
-
-
-def _period_cost(loop: ClosedLoop, objective: str) -> ca.Function:
-    """One period plus the accumulated cost terms and soft-max sums of one scenario.
-
-    The vehicle's numbers (``omega_max``, hover speeds) are inputs, not constants, so the
-    generated code, and its compiled library, depend only on the structure of the loop.
-    """
-    period = loop.period
-    sym = loop.model.symbol
-    n = loop.sizes.n_rotors
-    layout = loop.log_layout()
-    ins = [sym.sym(period.name_in(k), period.sparsity_in(k)) for k in range(period.n_in())]
-    x, xc, totals, ref, gains, p, pc, wind, health, noise = ins
-    acc = sym.sym("acc", 6)  # tracking, effort, smoothness, saturation, KS sum, time
-    scale = sym.sym("scale", 3)  # position and yaw error normalisation, tracking start (s)
-    omega_max = sym.sym("omega_max", n)
-    hover = sym.sym("hover", n)
-    x_next, xc_next, totals_next, log = period(*ins)
-    state = log[layout["state"], :]
-    command = log[layout["omega_cmd"], :] / omega_max
-    speed = (state[N_BODY_STATES:, :] if loop.motors else log[layout["omega_cmd"], :]) / omega_max
-    limits = (
-        hover / omega_max,
-        gains[GAIN_NAMES.index("idle")],
-        1 - ca.cos(gains[GAIN_NAMES.index("max_tilt")]),
-    )
-    tracking, effort, smooth, saturation, ks, t = (acc[k] for k in range(6))
-    previous = xc[state_slices(n)["omega_cmd"]] / omega_max
-    for k in range(loop.steps):
-        t = t + loop.dt
-        e2, de, ds, excess = _step_terms(
-            loop, k, state[:, k], command[:, k], speed[:, k], previous, ref, scale, limits
-        )
-        previous = command[:, k]
-        tracking = tracking + _tracking(objective, t, e2, scale[2], loop.dt)
-        effort, smooth = effort + de, smooth + ds
-        ks = ks + ca.sum1(ca.exp(_RHO * excess))
-        # The smooth saturation term: rotor excesses in units of the headroom (1 = at the
-        # allocation's clip), the tilt's as it is; squared above 0 (C1 in the gains).
-        scaled = ca.vertcat(excess[: 2 * n] / _HEADROOM, excess[2 * n])
-        saturation = saturation + ca.sumsqr(ca.fmax(scaled, 0)) * loop.dt
-    acc_next = ca.vertcat(tracking, effort, smooth, saturation, ks, t)
-    return ca.Function(
-        "tuning_period",
-        [x, xc, totals, acc, ref, gains, p, pc, wind, health, noise, scale, omega_max, hover],
-        [x_next, xc_next, totals_next, acc_next],
-        {"cse": True},
-    )
 
 
 @dataclass(frozen=True)
@@ -204,7 +122,7 @@ def _period_function(loop: ClosedLoop, objective: str, compiled: bool, times: di
     structure alone (not on the duration, the scenarios or the vehicle's numbers), so one
     cached library serves every tuning of that structure, and the unrolling (an MX
     ``mapaccum`` of the loaded library, with its reverse sweep) costs no compile."""
-    period = _period_cost(loop, objective)
+    period = period_cost(loop, objective)
     if not (compiled and loop.model.symbol is ca.SX and compiler() is not None):
         return period, False
     timings: dict = {}
@@ -217,7 +135,7 @@ def _scenario_function(period: ca.Function, loop: ClosedLoop, periods: int) -> c
     """One flight: ``(gains, p, p_ctrl, x0, xc0, ref, wind, scale, omega_max, hover) ->
     (tracking, effort, smoothness, saturation, soft-max excess)``, ``periods`` periods."""
     n = loop.model.n_rotors
-    roll = period.mapaccum("unrolled", periods, 4)
+    roll = period.mapaccum("unrolled", periods, 3)
     ins = [
         ca.MX.sym("gains", len(GAIN_NAMES)),
         ca.MX.sym("p", loop.sizes.n_params),
@@ -231,14 +149,12 @@ def _scenario_function(period: ca.Function, loop: ClosedLoop, periods: int) -> c
         ca.MX.sym("hover", n),
     ]
     g, p, pc, x0, xc0, ref, wind, scale, w_max, w_hover = ins
-    health = ca.DM.ones(n)
-    noise = ca.DM.zeros(N_BODY_STATES * loop.inner_per_outer)
-    start = (x0, xc0, ca.DM.zeros(2), ca.DM.zeros(6))
-    out = roll(*start, ref, g, p, pc, wind, health, noise, scale, w_max, w_hover)
-    acc = out[3][:, -1]
+    start = (x0, xc0, ca.DM.zeros(len(ACCUMULATED)))
+    out = roll(*start, ref, g, p, pc, wind, scale, w_max, w_hover)
+    acc = out[2][:, -1]
     total = periods * loop.period_time
     values = ca.vertcat(acc[0] / total, acc[1] / total, acc[2], acc[3] / total)
-    return ca.Function("scenario", ins, [ca.vertcat(values, ca.log(acc[4]) / _RHO)])
+    return ca.Function("scenario", ins, [ca.vertcat(values, ca.log(acc[4]) / RHO)])
 
 
 def _cost_functions(one: ca.Function, data: dict, parallel: str) -> tuple:
@@ -253,7 +169,7 @@ def _cost_functions(one: ca.Function, data: dict, parallel: str) -> tuple:
     res = mapped(g, *symbols)
     sums = res[0:TERMS, :] @ weights
     j = ca.dot(sums, term_weights)
-    headroom = ca.logsumexp(res[TERMS, :].T * _RHO) / _RHO
+    headroom = ca.logsumexp(res[TERMS, :].T * RHO) / RHO
     inputs = [g, term_weights, *symbols, weights]
     names = ["gains", "term_weights", *DATA_NAMES, "weights"]
     cost = ca.Function(
