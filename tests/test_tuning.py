@@ -198,3 +198,50 @@ def test_solution_stays_within_the_stated_bounds():
     t = ca.MX.sym("t")
     solution = minimise(ca.Function("J", [t], [(t + 1) ** 2]), [0.5], [0.0], [5.0])
     assert solution.converged and solution.x[0] == 0.0
+
+
+def test_halves_in_a_child_process_equal_the_in_process_sum(small_problem):
+    """The flights split in two halves, the second flown in a forked process: the numbers are
+    those of the same two Functions evaluated in the parent (bit for bit), and those of the
+    single mapped Function over all flights to rounding (the sums are taken in another
+    order)."""
+    from rotoropt.tuning._halves import Halves
+
+    model, gains, scenarios, problem = small_problem
+    objective = problem.simulation.objective
+    g = problem.gains(problem.theta_of(gains) + 0.1)
+    weights = np.asarray(problem.options.term_weights, float)
+    forked = objective.gradient(g, weights)
+    assert objective.halves.forked  # Linux with two cores: the child ran
+    serial = Halves(objective.halves._parts, fork=False)
+    outs = serial("gradient", g, weights)
+    assert not serial.forked and len(outs) == 2
+    np.testing.assert_array_equal(forked[2], outs[0][0].ravel() + outs[1][0].ravel())
+    np.testing.assert_array_equal(forked[3], outs[0][2].ravel() + outs[1][2].ravel())
+    full = objective.cost_gradient(g, weights, *objective.data)
+    assert forked[0] == pytest.approx(float(full[0]), rel=1e-12)
+    assert forked[1] == pytest.approx(float(full[1]), rel=1e-12)
+    np.testing.assert_allclose(forked[3], np.asarray(full[3]).ravel(), rtol=1e-10, atol=1e-14)
+    objective.close()
+    assert not objective.halves.forked
+    assert objective.evaluate(g, weights)[0] == pytest.approx(forked[0], rel=1e-15)
+    objective.close()
+
+
+def test_ms_constraint_equals_the_scalar_sx_route(small_problem):
+    """The MX constraint over the frequency grid (tuning/_ms.py) computes the values of
+    ``input_sensitivity_function`` with the same operations: equal bit for bit."""
+    from rotoropt.pid._gains import GAIN_NAMES
+    from rotoropt.pid._margins_input import input_sensitivity_function
+
+    _, gains, _, problem = small_problem
+    scalar, labels, _ = input_sensitivity_function(
+        problem.channels, problem.system, len(GAIN_NAMES), points=problem.options.ms_points
+    )
+    assert labels == problem.labels
+    for shift in (0.0, 0.3, -0.4):
+        theta = problem.theta_of(gains) + shift
+        np.testing.assert_array_equal(
+            np.asarray(problem.constraint_ms(theta)).ravel(),
+            np.asarray(scalar(problem.gains(theta))).ravel(),
+        )

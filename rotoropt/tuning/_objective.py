@@ -42,6 +42,7 @@ from rotoropt.model._model import Model
 from rotoropt.pid._gains import GAIN_NAMES, PidGains
 from rotoropt.sim._closed_loop import ClosedLoop
 from rotoropt.tuning._flights import DATA_NAMES, scenario_data
+from rotoropt.tuning._halves import Halves, part_functions
 from rotoropt.tuning._period import ACCUMULATED, RHO, period_cost
 from rotoropt.tuning._scenarios import (
     Scenario,
@@ -95,14 +96,30 @@ class TuningObjective:
     """True when :attr:`cost` and :attr:`cost_gradient` are compiled C libraries."""
     build_times: dict = field(default_factory=dict)
     """Seconds spent building and compiling (``build``, ``compile_cost``, ``compile_gradient``)."""
+    halves: Halves | None = field(repr=False, default=None)
+    """The numeric route of :meth:`evaluate` and :meth:`gradient`: the flights in two
+    halves, the second in a forked process (:mod:`rotoropt.tuning._halves`)."""
+
+    def _halves(self, kind: str, gains, term_weights) -> tuple:
+        g, w = np.asarray(gains, float), np.asarray(term_weights, float)
+        outs = self.halves(kind, g, w)
+        sums = sum(out[0].ravel() for out in outs)
+        excess = np.concatenate([out[1].ravel() for out in outs])
+        headroom = float(np.logaddexp.reduce(RHO * excess) / RHO)
+        return float(np.dot(sums, w)), headroom, sums, outs
 
     def evaluate(self, gains, term_weights=DEFAULT_TERM_WEIGHTS) -> tuple[float, float, np.ndarray]:
         """``(J, headroom soft-max, terms (4,))`` at the gain vector ``gains``."""
+        if self.halves is not None:
+            return self._halves("cost", gains, term_weights)[:3]
         out = self.cost(np.asarray(gains, float), np.asarray(term_weights, float), *self.data)
         return float(out[0]), float(out[1]), np.asarray(out[2], float).ravel()
 
     def gradient(self, gains, term_weights=DEFAULT_TERM_WEIGHTS):
         """``(J, headroom, terms, dJ/dgains (n_g,))``."""
+        if self.halves is not None:
+            j, headroom, sums, outs = self._halves("gradient", gains, term_weights)
+            return j, headroom, sums, sum(out[2].ravel() for out in outs)
         out = self.cost_gradient(
             np.asarray(gains, float), np.asarray(term_weights, float), *self.data
         )
@@ -112,6 +129,11 @@ class TuningObjective:
             np.asarray(out[2], float).ravel(),
             np.asarray(out[3], float).ravel(),
         )
+
+    def close(self) -> None:
+        """Stop the process evaluating the second half of the flights (if any)."""
+        if self.halves is not None:
+            self.halves.close()
 
 
 def _period_function(loop: ClosedLoop, objective: str, compiled: bool, times: dict):
@@ -249,9 +271,9 @@ def build_objective(
     times: dict = {}
     period, is_compiled = _period_function(loop, objective, compiled, times)
     data = scenario_data(loop, scenarios, plants, periods)
-    cost, cost_gradient, mapped = _cost_functions(
-        _scenario_function(period, loop, periods), data, parallel
-    )
+    one = _scenario_function(period, loop, periods)
+    cost, cost_gradient, mapped = _cost_functions(one, data, parallel)
+    halves = Halves(part_functions(one, data, DATA_NAMES, TERMS))
     times["build"] = _time.perf_counter() - began - times.get("compile", 0.0)
     # Symbolic Functions of the gains alone (tests, embedding in other expressions).
     g = ca.MX.sym("gains", len(GAIN_NAMES))
@@ -273,4 +295,5 @@ def build_objective(
         data=tuple(data[name] for name in (*DATA_NAMES, "weights")),
         compiled=is_compiled,
         build_times=times,
+        halves=halves,
     )

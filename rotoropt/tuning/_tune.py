@@ -178,6 +178,13 @@ def tune_pid(
     model = resolve_model(vehicle)
     initial = default_gains(model, dt=options.dt) if initial is None else initial
     problem = tuning_problem(model, initial, options)
+    try:
+        return _result(problem, model, initial, options, progress, began)
+    finally:
+        problem.simulation.objective.close()  # the process flying half of the scenarios
+
+
+def _result(problem, model, initial, options, progress, began) -> TuningResult:
     solution = _solve(problem, problem.theta_of(initial), options, progress)
     tuned = PidGains.from_vector(
         problem.gains(solution.x), outer_rate=initial.outer_rate, inner_rate=initial.inner_rate
