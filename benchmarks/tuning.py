@@ -6,9 +6,13 @@ scenarios at 500 Hz, ITAE, Ms <= 1.7, robust off, ipopt to convergence), timed w
 ``time.perf_counter`` around the whole :func:`rotoropt.tune_pid` call:
 
 * cold cache: a fresh, empty ``ROTOROPT_CACHE_DIR``, so the closed-loop period with its
-  cost terms and its reverse derivative are generated and compiled (gcc -O1; one library,
-  the scenarios are unrolled around it by an MX ``mapaccum``);
+  cost terms and its reverse derivative are generated and compiled (gcc -O1; one library
+  of 0.66 MB of C, the outer update and the inner tick each generated once; the scenarios
+  are unrolled around it by an MX ``mapaccum``, and half of them flown in a forked
+  process);
 * warm cache: the same folder again, so the libraries are loaded without compiling.
+
+setup - (cold) minus setup (warm) is the compile.
 
 Also the time of one cost evaluation (all scenarios) and of one cost + gradient. The
 evaluation rows need the tuning problem itself: ``rotoropt.tuning.tuning_problem`` and
@@ -95,6 +99,7 @@ def run(quick: bool = False, repeats: int | None = None) -> dict:
                     t = time.perf_counter()
                     objective.gradient(g)
                     grads.append(time.perf_counter() - t)
+                objective.close()  # the process flying the second half of the flights
     finally:
         if old is None:
             os.environ.pop("ROTOROPT_CACHE_DIR", None)
@@ -124,7 +129,9 @@ def run(quick: bool = False, repeats: int | None = None) -> dict:
         "time of the whole `tune_pid` call: median "
         f"(interquartile range) of {repeats} run(s); setup = wall - ipopt time (trim, "
         "linearisation, building, generating and compiling or loading the libraries, "
-        "margins). Target (issue 13): <= 20 s cold, <= 10 s warm."
+        "margins; cold minus warm is the compile). The flights are flown in two halves, the "
+        "second in a forked process (2 cores). Target (issue 13): <= 20 s cold, <= 10 s "
+        "warm."
         + (
             " **Quick run: 2 scenarios of 0.2 s, 2 iterations, SX VM (nothing compiled, so"
             " cold and warm are the same work), for checking only.**"
