@@ -205,6 +205,9 @@ def test_halves_in_a_child_process_equal_the_in_process_sum(small_problem):
     those of the same two Functions evaluated in the parent (bit for bit), and those of the
     single mapped Function over all flights to rounding (the sums are taken in another
     order)."""
+    import multiprocessing
+    import os
+
     from rotoropt.tuning._halves import Halves
 
     model, gains, scenarios, problem = small_problem
@@ -212,7 +215,9 @@ def test_halves_in_a_child_process_equal_the_in_process_sum(small_problem):
     g = problem.gains(problem.theta_of(gains) + 0.1)
     weights = np.asarray(problem.options.term_weights, float)
     forked = objective.gradient(g, weights)
-    assert objective.halves.forked  # Linux with two cores: the child ran
+    # The child runs where fork exists and there are two cores (Linux CI: both).
+    can_fork = "fork" in multiprocessing.get_all_start_methods() and (os.cpu_count() or 1) >= 2
+    assert objective.halves.forked is can_fork
     serial = Halves(objective.halves._parts, fork=False)
     outs = serial("gradient", g, weights)
     assert not serial.forked and len(outs) == 2
