@@ -39,7 +39,7 @@ from rotoropt.mpc._qp import CondensedOsqp, QpAnswer, condensed_osqp
 from rotoropt.mpc._records import MpcStep
 from rotoropt.mpc._records import internals as mpc_internals
 from rotoropt.mpc._step_vector import step_vector_function
-from rotoropt.mpc._unconstrained import RowCheck, exact_answer
+from rotoropt.mpc._unconstrained import RowCheck, exact_answer, no_slack
 from rotoropt.vehicle._parts import Vehicle
 
 __all__ = ["LinearMpc", "MpcStep", "SOLVERS"]
@@ -47,6 +47,10 @@ __all__ = ["LinearMpc", "MpcStep", "SOLVERS"]
 SOLVERS = ("auto", "osqp")
 """How :class:`LinearMpc` solves its QP: ``"auto"`` the unconstrained answer when it meets
 every row (exact), else OSQP; ``"osqp"`` OSQP always."""
+
+
+# The step Function's inputs (step_vector_function), by position.
+_STATE, _S_MEAS, _ROWS, _X_PREV, _S_PREV, _PSI_PREV, _P_PREV, _D, _ALPHA = range(9)
 
 
 class LinearMpc:
@@ -120,6 +124,7 @@ class LinearMpc:
         )
         healthy = condensed_qp(hover, config, q, self.terminal, input_box(hover, config.omega_min))
         self._alpha = config.estimate_gain
+        self._no_slack = no_slack(config.horizon)
         # The entries of z the gradient uses (the stage weight on the rotor states is zero,
         # so their references before the last step drop out): the row check's input.
         self._used = np.flatnonzero(np.any(healthy.gradient != 0, axis=0))
@@ -198,7 +203,9 @@ class LinearMpc:
         self.disturbance = np.zeros(len(DISTURBANCE_ROWS))
         self._plan = np.zeros((self.config.horizon, self.n_rotors))
         self._applied = np.zeros(self.n_rotors)
-        self._previous: tuple[np.ndarray, np.ndarray, float, np.ndarray] | None = None
+        self._has_previous = False
+        for i in (_X_PREV, _S_PREV, _PSI_PREV, _P_PREV):
+            self._vectors.args[i][:] = 0.0
         self._times: list[float] = []
         self._iterations: list[int] = []
         self._failures = 0
@@ -233,14 +240,15 @@ class LinearMpc:
         step. Updates the plan, the warm start and the counters; returns the step.
         """
         state = np.asarray(state, dtype=float)
-        s_meas = self.rotor_states(state)
-        previous = self._previous
-        alpha = self._alpha if (estimate and previous is not None) else 0.0
-        if previous is None:
-            previous = (np.zeros(self.n_states), np.zeros(self.n_rotors), 0.0, np.zeros(3))
-        z, self._z_used = self._vectors(
-            state[:N_BODY_STATES], s_meas, rows.ravel(), *previous, self.disturbance, alpha
-        )
+        # The step Function's inputs are written into its buffers in place; the previous
+        # step's (x0, command, yaw, position) are already there (zero before the first).
+        args = self._vectors.args
+        args[_STATE][:] = state[:N_BODY_STATES]
+        args[_S_MEAS][:] = self.rotor_states(state)
+        args[_ROWS][:] = rows.ravel()
+        args[_D][:] = self.disturbance
+        args[_ALPHA][0] = self._alpha if (estimate and self._has_previous) else 0.0
+        z, self._z_used = self._vectors()
         x0, disturbance = z[: self.n_states].copy(), z[self.n_states : self._n_free].copy()
         answer = self.solve_qp(z) if self._plan_problem is None else self._solve_plan(z)
         plan = answer.plan
@@ -248,20 +256,25 @@ class LinearMpc:
         self._time_limited += answer.time_limited
         # NaN and inf propagate through the sum: one reduction instead of isfinite + all.
         failed = plan is None or not math.isfinite(float(disturbance.sum()))
-        slack = np.zeros((self.config.horizon, len(self._qp.soft_limits)))
         if failed:
             self._failures += 1
             plan = np.vstack([self._plan[1:], self._plan[-1:]])
         else:
             self.disturbance = disturbance
-            # The allowance sigma_k limit_j of each soft row (sigma_k is relative).
+        if failed or answer.sigma is self._no_slack:  # no answer, or the exact one: zero
+            slack = np.zeros((self.config.horizon, len(self._qp.soft_limits)))
+        else:  # the allowance sigma_k limit_j of each soft row (sigma_k is relative)
             slack = answer.sigma[:, None] * self._qp.soft_limits[None, :]
         # The QP meets the box to its tolerance; the applied input meets it exactly.
         applied = np.minimum(np.maximum(plan[0], self.health.low), self.health.high)
         self._plan, self._applied = plan, applied
         self._iterations.append(answer.iterations)
         if not failed:
-            self._previous = (x0.copy(), applied, float(state[PSI]), state[POSITION].copy())
+            self._has_previous = True
+            args[_X_PREV][:] = x0
+            args[_S_PREV][:] = applied
+            args[_PSI_PREV][0] = state[PSI]
+            args[_P_PREV][:] = state[POSITION]
         return MpcStep(
             inputs=plan,
             omega=self.hover.speeds(applied),
@@ -309,7 +322,7 @@ class LinearMpc:
         """The QP linearised along the shifted previous plan (``linearisation="plan"``)."""
         parts = self._qp.split(z)
         # No plan yet: linearise along the input references.
-        u_bar = parts[3] if self._previous is None else np.vstack([self._plan[1:], self._plan[-1:]])
+        u_bar = parts[3] if not self._has_previous else np.vstack([self._plan[1:], self._plan[-1:]])
         u_bar = np.minimum(np.maximum(u_bar, self.health.low), self.health.high)
         return self._plan_problem.solve(
             parts,

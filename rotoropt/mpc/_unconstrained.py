@@ -18,12 +18,14 @@ only when it is the QP's answer, to rounding.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import scipy.linalg
 
 from rotoropt.mpc._qp import QpAnswer
 
-__all__ = ["RowCheck", "check_rows", "exact_answer"]
+__all__ = ["RowCheck", "check_rows", "exact_answer", "no_slack"]
 
 
 class RowCheck:
@@ -76,12 +78,22 @@ def check_rows(plan, rows, free, low, high) -> bool:
     return bool((values >= low).all() and (values <= high).all())
 
 
+@functools.cache
+def no_slack(horizon: int) -> np.ndarray:
+    """The zero slacks (N,) of every exact answer of horizon ``horizon``: one read-only
+    array, so that a caller can tell an exact answer by identity and skip its slack
+    product (``answer.sigma is no_slack(N)``)."""
+    zeros = np.zeros(horizon)
+    zeros.flags.writeable = False
+    return zeros
+
+
 def exact_answer(plan: np.ndarray) -> QpAnswer:
     """The :class:`~rotoropt.mpc.QpAnswer` of an unconstrained ``plan`` (N, n) that meets
-    every row: solved exactly, no iterations, zero slacks."""
+    every row: solved exactly, no iterations, zero slacks (:func:`no_slack`)."""
     return QpAnswer(
         plan=plan,
-        sigma=np.zeros(len(plan)),
+        sigma=no_slack(len(plan)),
         status="solved",  # exactly: the unconstrained answer meets every row
         capped=False,
         time_limited=False,
