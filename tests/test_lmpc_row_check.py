@@ -34,6 +34,12 @@ def test_unconstrained_answer_is_the_qps_optimum(models):
     assert a.status == b.status == "solved"
     np.testing.assert_allclose(a.inputs, b.inputs, rtol=0, atol=1e-7)
     np.testing.assert_array_equal(a.slack, 0.0)
+    assert a.slack.shape == (config.horizon, 7)
+    # Exact steps skip the slack product (one shared read-only zero sigma); each step's
+    # slack is still its own array: writing one leaves the next exact step's at zero.
+    a.slack[:] = 1.0
+    again = auto.solve(x, rows)
+    assert again.iterations == 0 and not again.slack.any()
 
 
 def test_an_active_row_goes_to_osqp(models):
