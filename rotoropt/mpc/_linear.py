@@ -50,7 +50,8 @@ every row (exact), else OSQP; ``"osqp"`` OSQP always."""
 
 
 # The step Function's inputs (step_vector_function), by position.
-_STATE, _S_MEAS, _ROWS, _X_PREV, _S_PREV, _PSI_PREV, _P_PREV, _D, _ALPHA = range(9)
+_STATE, _ROTORS, _ROWS, _X_PREV, _S_PREV, _PSI_PREV, _P_PREV, _D, _ALPHA, _MEASURED = range(10)
+_FEEDFORWARD, _OFFSET, _PINNED, _LOW, _HIGH = range(10, 15)
 
 
 class LinearMpc:
@@ -161,9 +162,11 @@ class LinearMpc:
         self._osqp.set_box(self.health.low, self.health.high, self.health.failed)
         self._row_bounds = qp.bounds(self.health.low, self.health.high, self.health.failed)
         check.set_bounds(*self._row_bounds)
-        self._vectors.args[-3][:] = self.health.feedforward.ravel(order="F")
-        self._vectors.args[-2][:] = self.health.offset
-        self._vectors.args[-1][:] = self.health.pinned
+        args = self._vectors.args
+        args[_FEEDFORWARD][:] = self.health.feedforward.ravel(order="F")
+        args[_OFFSET][:] = self.health.offset
+        args[_PINNED][:] = self.health.pinned
+        args[_LOW][:], args[_HIGH][:] = self.health.low, self.health.high
 
     @property
     def rate(self) -> float:
@@ -244,7 +247,12 @@ class LinearMpc:
         # step's (x0, command, yaw, position) are already there (zero before the first).
         args = self._vectors.args
         args[_STATE][:] = state[:N_BODY_STATES]
-        args[_S_MEAS][:] = self.rotor_states(state)
+        # The initial rotor states (rotor_states) are formed in the Function.
+        measured = len(state) >= N_BODY_STATES + self.n_rotors
+        args[_ROTORS][:] = (
+            state[N_BODY_STATES : N_BODY_STATES + self.n_rotors] if measured else self._applied
+        )
+        args[_MEASURED][0] = measured
         args[_ROWS][:] = rows.ravel()
         args[_D][:] = self.disturbance
         args[_ALPHA][0] = self._alpha if (estimate and self._has_previous) else 0.0

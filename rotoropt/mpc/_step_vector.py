@@ -26,8 +26,8 @@ _HORIZONTAL, _DOWN = slice(0, 2), 2
 
 
 def step_vector_function(model, hover, horizon: int, linearisation: str, used) -> ca.Function:
-    """``(state, s_meas, rows, x_prev, s_prev, psi_prev, p_prev, d, alpha, feedforward,
-    offset, pinned) -> (z, z_used)``.
+    """``(state, rotors, rows, x_prev, s_prev, psi_prev, p_prev, d, alpha, measured,
+    feedforward, offset, pinned, low, high) -> (z, z_used)``.
 
     Parameters
     ----------
@@ -43,15 +43,21 @@ def step_vector_function(model, hover, horizon: int, linearisation: str, used) -
 
     Notes
     -----
-    Inputs: the measured 12-state, the rotor states ``s`` (n,), the reference rows
-    ((N + 1) 11,), the previous step's ``x0`` and applied command, yaw (rad) and position
-    (3,) m, the disturbance estimate (6,) and its filter gain ``alpha``; the last three,
-    the rotor health (the arrays of ``LinearMpc.health``), change only
-    with it. The rotor states and their references are in ``z`` with ``actuator_lag``.
+    Inputs: the measured 12-state; ``rotors`` (n,), the measured rotor speeds (rad/s) when
+    ``measured`` is 1, else the last command ``s``; the reference rows ((N + 1) 11,), the
+    previous step's ``x0`` and applied command, yaw (rad) and position (3,) m, the
+    disturbance estimate (6,) and its filter gain ``alpha``; the last five, the rotor
+    health (the arrays of ``LinearMpc.health``, its box last), change only with it. The
+    initial rotor states are ``rotors`` as relative speed-squared deviations (the same
+    operations as :func:`~rotoropt.mpc._hover.measured_rotor_states`, so the same bits),
+    clipped into the box; they and their references are in ``z`` with ``actuator_lag``.
     """
     n, nx, n_d = hover.n_inputs, hover.n_states, len(DISTURBANCE_ROWS)
     sym = ca.SX
-    state, s_meas = sym.sym("state", N_BODY_STATES), sym.sym("s_meas", n)
+    state, rotors = sym.sym("state", N_BODY_STATES), sym.sym("rotors", n)
+    is_measured, low, high = sym.sym("measured"), sym.sym("low", n), sym.sym("high", n)
+    relative = (rotors / ca.DM(hover.omega_hover)) ** 2 - 1.0
+    s_meas = ca.fmin(ca.fmax(ca.if_else(is_measured, relative, rotors), low), high)
     rows_flat = sym.sym("rows", _REFERENCE_COLUMNS * (horizon + 1))
     x_prev, s_prev = sym.sym("x_prev", nx), sym.sym("s_prev", n)
     psi_prev, p_prev = sym.sym("psi_prev"), sym.sym("p_prev", 3)
@@ -74,9 +80,10 @@ def step_vector_function(model, hover, horizon: int, linearisation: str, used) -
     if nx > N_BODY_STATES:
         x0, x_ref = ca.vertcat(x0, s_meas), ca.horzcat(x_ref, s_ref)
     stacked = ca.vertcat(x0, d_new, ca.vec(x_ref[1:, :].T), ca.vec(s_ref[:-1, :].T))
-    names = ["state", "s_meas", "rows", "x_prev", "s_prev", "psi_prev", "p_prev", "d", "alpha"]
-    names += ["feedforward", "offset", "pinned"]
-    inputs = [state, s_meas, rows_flat, x_prev, s_prev, psi_prev, p_prev, d, alpha, *health]
+    names = ["state", "rotors", "rows", "x_prev", "s_prev", "psi_prev", "p_prev", "d", "alpha"]
+    names += ["measured", "feedforward", "offset", "pinned", "low", "high"]
+    inputs = [state, rotors, rows_flat, x_prev, s_prev, psi_prev, p_prev, d, alpha, is_measured]
+    inputs += [*health, low, high]
     z_used = stacked[[int(i) for i in used]]
     return ca.Function("lmpc_prepare", inputs, [stacked, z_used], names, ["z", "z_used"])
 
