@@ -207,6 +207,7 @@ def test_halves_in_a_child_process_equal_the_in_process_sum(small_problem):
     order)."""
     import multiprocessing
     import os
+    import threading
 
     from rotoropt.tuning._halves import Halves
 
@@ -214,9 +215,14 @@ def test_halves_in_a_child_process_equal_the_in_process_sum(small_problem):
     objective = problem.simulation.objective
     g = problem.gains(problem.theta_of(gains) + 0.1)
     weights = np.asarray(problem.options.term_weights, float)
+    # The child runs where fork exists, there are two cores (Linux CI: both) and no other
+    # Python thread runs (an earlier test's Dask cluster may have left one).
+    can_fork = (
+        "fork" in multiprocessing.get_all_start_methods()
+        and (os.cpu_count() or 1) >= 2
+        and threading.active_count() == 1
+    )
     forked = objective.gradient(g, weights)
-    # The child runs where fork exists and there are two cores (Linux CI: both).
-    can_fork = "fork" in multiprocessing.get_all_start_methods() and (os.cpu_count() or 1) >= 2
     assert objective.halves.forked is can_fork
     serial = Halves(objective.halves._parts, fork=False)
     outs = serial("gradient", g, weights)
@@ -231,6 +237,34 @@ def test_halves_in_a_child_process_equal_the_in_process_sum(small_problem):
     assert not objective.halves.forked
     assert objective.evaluate(g, weights)[0] == pytest.approx(forked[0], rel=1e-15)
     objective.close()
+
+
+def test_halves_never_fork_a_process_that_runs_other_threads(small_problem):
+    """A fork copies only the calling thread, so a lock another thread holds (a Dask
+    worker's, a GUI's) would stay locked in the child: with a second Python thread alive
+    both halves run in the parent, with the numbers of the serial halves bit for bit."""
+    import threading
+
+    from rotoropt.tuning._halves import Halves
+
+    model, gains, scenarios, problem = small_problem
+    objective = problem.simulation.objective
+    g = problem.gains(problem.theta_of(gains) + 0.1)
+    weights = np.asarray(problem.options.term_weights, float)
+    halves = Halves(objective.halves._parts, fork=True)
+    release = threading.Event()
+    other = threading.Thread(target=release.wait, daemon=True)
+    other.start()
+    try:
+        outs = halves("gradient", g, weights)
+    finally:
+        release.set()
+        other.join()
+    assert not halves.forked
+    serial = Halves(objective.halves._parts, fork=False)("gradient", g, weights)
+    for got, want in zip(outs, serial, strict=True):
+        for a, b in zip(got, want, strict=True):
+            np.testing.assert_array_equal(a, b)
 
 
 def test_ms_constraint_equals_the_scalar_sx_route(small_problem):

@@ -7,14 +7,17 @@ therefore split into two halves of the flights (scenarios x plants), each a Func
 gains and term weights with its flights' data as constants; :class:`Halves` evaluates the
 second half in a child process forked once the Functions exist (it inherits them, nothing
 is pickled but the gains and the results), while the parent evaluates the first, and adds
-the halves. Where ``fork`` is not available, or the machine has one core, both halves run
-in the parent: the same Functions, the same sum, the same numbers.
+the halves. Where ``fork`` is not available, the machine has one core, or the process runs
+other Python threads when the first half is asked for (a fork copies only the calling
+thread, so a lock another thread holds would never be released in the child), both halves
+run in the parent: the same Functions, the same sum, the same numbers.
 """
 
 from __future__ import annotations
 
 import multiprocessing
 import os
+import threading
 import weakref
 
 import casadi as ca
@@ -97,7 +100,8 @@ class Halves:
 
     def __call__(self, kind: str, *args) -> list[list[np.ndarray]]:
         """The outputs of ``kind`` for every half, in order."""
-        if not self._fork:
+        threaded = self._process is None and threading.active_count() > 1
+        if not self._fork or threaded:
             return [[np.asarray(v, float) for v in part[kind](*args)] for part in self._parts]
         if self._process is None:
             self._start()
