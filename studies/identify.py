@@ -163,7 +163,9 @@ physics exists. Every parameter not in `fit` is known and stays fixed.
   fitted: a single trajectory over a whole log (`continuity=True`, Bock's form) would
   diverge from the data within seconds.
 * **Solver.** Levenberg-Marquardt on the exact Jacobians: the model's step Jacobian
-  (compiled to C when a compiler is present) is chained along each segment, and the
+  (compiled to C when a compiler is present; one library per vehicle and sample interval
+  serves every fit set and starting value, the fitted entries of the parameters being its
+  inputs) is chained along each segment, and the
   segment starts are eliminated segment by segment (Bock's condensing), so each
   iteration solves one small system in the parameters. ipopt on the same problem (every
   sample's state a variable, each step a constraint) was tried first: building its exact

@@ -125,9 +125,9 @@ def test_motor_constants_and_rotor_inertia_are_recovered(excited, vehicle):
     motor = vehicle.rotors[0].motor
     start = _scaled_motor(vehicle, k_e=1.1, resistance=0.85, rotor_inertia=1.2)
     fit = ("k_e", "resistance", "rotor_inertia")
-    # compiled=False: the motors' step Jacobian for this fit set is ~5.6 MB of C, 1-2 min
-    # of gcc on an empty cache (CI), against ~15 s for the whole fit on CasADi's VM; the
-    # compiled route is tested by the other identification tests.
+    # compiled=False: the motors' step Jacobian is ~5.6 MB of C, 1-2 min of gcc on an
+    # empty cache (CI), against ~15 s for the whole fit on CasADi's VM; the compiled route
+    # is tested by the other identification tests.
     result = identify(start, excited, fit=fit, motors=True, compiled=False)
     true = [motor.k_e, motor.resistance, motor.rotor_inertia]
     np.testing.assert_allclose(result.value, true, rtol=0.1)
