@@ -69,7 +69,7 @@ def test_riccati_step_is_the_qp_solution(circle_qp):
     qp = mpc._qp
     assert mpc.unconstrained_steps == len(calls) == 15
     w, x0, ref, s_ref, d = calls[-1]
-    fast, _ = qp._unconstrained.try_step(w, x0, ref.ravel(), s_ref.ravel(), d)
+    fast, _ = qp.riccati_answer(w, x0, ref, s_ref, d)
     slow = _osqp_answer(qp, real_step, calls[-1])
     assert slow.iterations > 0 and not slow.unconstrained
     np.testing.assert_allclose(fast, slow.w, rtol=0, atol=1e-6)
@@ -112,12 +112,12 @@ def test_pinned_input_riccati_is_the_qp_solution(circle_qp):
     n_xs, n_s = qp.sizes[:2]
     pin = 0.01
     assert np.min(np.abs(w[n_xs : n_xs + n_s : 4] - pin)) > 1e-3  # rotor 1 is off the pin
-    unpinned, _ = qp._unconstrained.try_step(w, x0, ref.ravel(), s_ref.ravel(), d)
+    unpinned, _ = qp.riccati_answer(w, x0, ref, s_ref, d)
     low, high = mpc.health.low.copy(), mpc.health.high.copy()
     low[0] = high[0] = pin
     qp.set_box(low, high, np.zeros(4, dtype=bool))
     try:
-        found = qp._unconstrained.try_step(w, x0, ref.ravel(), s_ref.ravel(), d)
+        found = qp.riccati_answer(w, x0, ref, s_ref, d)
         assert found is not None
         fast = found[0]
         slow = _osqp_answer(qp, real_step, calls[-1])
@@ -134,7 +134,7 @@ def test_pinned_inputs_set_the_free_mask(models):
     """A failed rotor's input is pinned in every stage of the Riccati Function's mask; a
     healthy vehicle has every input free again."""
     mpc = NonlinearMpc(models("hexacopter"), compiled=False)
-    free = mpc._qp._unconstrained._function.args[10]
+    free = mpc._qp._unconstrained._pin_args[0]
     assert np.all(free == 1.0)
     mpc.set_rotor_health(np.array([0.0, 1, 1, 1, 1, 1]))
     np.testing.assert_array_equal(free.reshape(-1, 6), np.tile([0.0, 1, 1, 1, 1, 1], (20, 1)))
@@ -160,9 +160,8 @@ def test_active_box_rows_pinned_give_the_qp_solution(models):
     second_pass = []
     for args in calls:
         w, x0, ref, s_ref, d = args
-        first = route._function(w, x0, ref.ravel(), s_ref.ravel(), d)[1][0]
-        found = route.try_step(w, x0, ref.ravel(), s_ref.ravel(), d)
-        if first < 0 and found is not None:  # the plain answer left the box
+        found = qp.riccati_answer(w, x0, ref, s_ref, d)
+        if route.second_pass and found is not None:  # the plain answer left the box
             second_pass.append((args, found[0]))
     assert second_pass
     args, fast = second_pass[-1]

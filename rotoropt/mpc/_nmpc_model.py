@@ -41,6 +41,7 @@ __all__ = [
     "FLOOR",
     "LAG_SUBSTEPS",
     "PREDICTION_INFLOW_STEPS",
+    "PREDICTION_LAG_SUBSTEPS",
     "lag_step",
     "prediction_model",
     "reference_function",
@@ -52,8 +53,15 @@ __all__ = [
 FLOOR = 1e-4
 # RK4 substeps of the rigid body under the lagged rotors: at 50 Hz the lag decays by
 # e^-3 within a step (Crazyflie), and RK4's quadrature of that transient is 2 % off with
-# one substep, 0.2 % with two.
+# one substep, 0.2 % with two (the LTV's default, whose Jacobians are checked against the
+# hover model to 0.3 %).
 LAG_SUBSTEPS = 2
+PREDICTION_LAG_SUBSTEPS = 1
+"""RK4 substeps of the NMPC's prediction model: one. The 2 % is of the transient's
+thrust impulse only, within a step of a command change; the disturbance estimate takes up
+what is left. The closed loop tracks as with two substeps (Crazyflie circle 0.1192 mm
+both, fast circle 2.220 against 2.221 mm, hexacopter rotor failure 1.64 against 1.63 mm), for
+0.59 times the operations of the RTI step (``docs/mpc.md``, "Solve times")."""
 PREDICTION_INFLOW_STEPS = 0
 """Newton steps on Glauert's equation in the prediction model (module notes)."""
 
@@ -70,14 +78,14 @@ def prediction_model(model: Model, steps: int = PREDICTION_INFLOW_STEPS) -> Mode
     )
 
 
-def lag_step(model, hover, dt: float, sym) -> ca.Function:
+def lag_step(model, hover, dt: float, sym, substeps: int = LAG_SUBSTEPS) -> ca.Function:
     """``F(x[12 + n], s_c, d) -> x_next`` with the rotor states of the lag exact.
 
     Under a held command the lag gives ``s(t) = s_c + (s_k - s_c) exp(-t / tau_cl)``;
     RK4 integrates the 12 rigid-body states with that ``s(t)`` and its rotor
     acceleration ``(Omega_h / 2) ds/dt`` (:attr:`Model.dynamics_accel`, the spin-up reaction
     with rotor inertia; time is an extra state), so the fast rotor pole is not integrated
-    explicitly. ``hover`` is the
+    explicitly (``substeps`` RK4 steps). ``hover`` is the
     :class:`~rotoropt.mpc._config.HoverModel` with its lag; ``sym`` is ``ca.SX`` or
     ``ca.MX``.
     """
@@ -95,7 +103,7 @@ def lag_step(model, hover, dt: float, sym) -> ca.Function:
     omega_dot = ca.DM(hover.omega_hover / 2.0) * ca.jacobian(rotor, elapsed)
     xdot = model.dynamics_accel(x, omega, omega_dot) + ca.DM(hover.inject[:N_BODY_STATES]) @ d
     f = ca.Function("nmpc_f", [ca.vertcat(x, elapsed), s_k, s_c, d], [ca.vertcat(xdot, 1)])
-    body = explicit_rk_step(f, dt, RK4, substeps=LAG_SUBSTEPS)
+    body = explicit_rk_step(f, dt, RK4, substeps=substeps)
     full, command = sym.sym("x", N_BODY_STATES + n), sym.sym("s", n)
     moved = body(ca.vertcat(full[:N_BODY_STATES], 0), full[ROTOR_SPEEDS], command, d)[
         :N_BODY_STATES

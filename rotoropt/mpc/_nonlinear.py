@@ -49,6 +49,7 @@ from rotoropt.mpc._nmpc_ipopt import IpoptReference
 from rotoropt.mpc._nmpc_model import (
     FLOOR,
     PREDICTION_INFLOW_STEPS,
+    PREDICTION_LAG_SUBSTEPS,
     lag_step,
     prediction_model,
     reference_function,
@@ -158,7 +159,7 @@ class NonlinearMpc:
             f = ca.Function("nmpc_f", [x, s, d], [xdot], ["x", "s", "d"], ["xdot"])
             self.step = explicit_rk_step(f, cfg.dt, RK4)
         else:
-            self.step = lag_step(predictor, hover, cfg.dt, sym)
+            self.step = lag_step(predictor, hover, cfg.dt, sym, PREDICTION_LAG_SUBSTEPS)
         # The one-step prediction and the references run every control step: compiled too.
         self._predict = BufferedFunction(compiled_or_vm(self.step, self._compiled)[0])
         e_rows = list(DISTURBANCE_ROWS)

@@ -11,12 +11,12 @@ zero, an LQ problem on the linearised dynamics
 
 solved by one backward Riccati sweep and one forward sweep: ``O(N (n_x^3 + n_x^2 n))``
 operations instead of OSQP's scaling, KKT factorisation and ADMM iterations. The
-Function built here evaluates the stage Jacobians and both sweeps in one call (compiled to
-C with them) and also returns the linearised inequality rows at that answer, so the caller
-can check them: when every row holds, the answer satisfies the QP's KKT conditions with
-zero multipliers on all rows but ``sigma >= 0``, whose multiplier is the L1 weight
-``rho_1 >= 0`` (the slacks' gradient at zero), so it *is* the QP's exact solution. When a
-row does not hold, the caller solves the full QP.
+Function built here takes the stage Jacobians (evaluated once per step by the caller and
+shared with the OSQP route), runs both sweeps and also returns the linearised inequality
+rows at that answer, so the caller can check them: when every row holds, the answer
+satisfies the QP's KKT conditions with zero multipliers on all rows but ``sigma >= 0``,
+whose multiplier is the L1 weight ``rho_1 >= 0`` (the slacks' gradient at zero), so it
+*is* the QP's exact solution. When a row does not hold, the caller solves the full QP.
 
 A pinned input (a failed rotor's box ``low = high``, :mod:`rotoropt.mpc._health`) is
 eliminated from the sweep: its step is the known ``low - s_k``, and its box row, an
@@ -174,22 +174,21 @@ def _margins(data: dict, dx, ds, horizon: int, n_x: int, voltage):
     return ca.mmin(ca.vertcat(*margins))
 
 
-_NAMES = ("w", "x0", "ref", "s_ref", "d", "M", "low", "high", "v_low", "v_high", "free", "pin",
-          "side")  # fmt: skip
-"""The inputs of :func:`riccati_function`, in order."""
+_LIMITS = ("w", "x0", "s_ref", "low", "high", "v_low", "v_high", "free", "pin", "side")
+_STAGE = ("jx", "js", "defect", "hx", "gx", "c", "cx")
+_NAMES = _LIMITS + _STAGE
+"""The inputs of :func:`riccati_function`, in order: the iterate and the limits, then the
+stage Function's outputs."""
 
 
-def _arguments(stages, horizon: int, n_x: int, n: int, n_e: int, voltage: bool) -> dict:
+def _arguments(stages, horizon: int, n_x: int, n: int, voltage: bool) -> dict:
     """The MX inputs of :func:`riccati_function` by name (the voltage range empty without
-    voltage rows)."""
+    voltage rows; the stage data with the mapped stage Function's sparsity)."""
     n_s, n_v = n * horizon, n * horizon if voltage else 0
     sizes = {
         "w": n_x * (horizon + 1) + n_s + horizon,
         "x0": n_x,
-        "ref": n_e * horizon,
         "s_ref": n_s,
-        "d": stages.size1_in(4),
-        "M": stages.nnz_in(5),
         "low": n_s,
         "high": n_s,
         "v_low": n_v,
@@ -198,21 +197,26 @@ def _arguments(stages, horizon: int, n_x: int, n: int, n_e: int, voltage: bool) 
         "pin": n_s,
         "side": n_s,
     }
-    return {name: ca.MX.sym(name, sizes[name]) for name in _NAMES}
+    args = {name: ca.MX.sym(name, sizes[name]) for name in _LIMITS}
+    args.update({name: ca.MX.sym(name, stages.sparsity_out(i)) for i, name in enumerate(_STAGE)})
+    return args
 
 
-def riccati_function(stages: ca.Function, horizon: int, n_x: int, n: int, n_e: int,
+def riccati_function(stages: ca.Function, horizon: int, n_x: int, n: int,
                      input_weight: float, voltage=None) -> ca.Function:  # fmt: skip
-    """The unconstrained RTI step of :class:`~rotoropt.mpc._rti.ShootingQp` as one Function.
+    """The unconstrained RTI step of :class:`~rotoropt.mpc._rti.ShootingQp` as one Function,
+    from the stage Jacobians (evaluated once per step and shared with the OSQP route and
+    the second, pinned sweep).
 
     Parameters
     ----------
     stages : casadi.Function
         The QP's mapped stage Function ``(x_k, s_k, x_{k+1}, ref, d, M) -> (jx, js,
         defect, hx, gx, c, cx)`` over ``horizon`` stages
-        (:func:`~rotoropt.mpc._shooting_stage.stage_function`; ``jx = -A_k``, ``js = -B_k``).
-    horizon, n_x, n, n_e : int
-        Steps, states, inputs and state errors.
+        (:func:`~rotoropt.mpc._shooting_stage.stage_function`; ``jx = -A_k``, ``js = -B_k``):
+        its outputs' sparsity.
+    horizon, n_x, n : int
+        Steps, states and inputs.
     input_weight : float
         ``r``, the weight of the inputs' deviation from their references.
     voltage : (a_c, a_s), optional
@@ -221,31 +225,22 @@ def riccati_function(stages: ca.Function, horizon: int, n_x: int, n: int, n_e: i
     Returns
     -------
     casadi.Function
-        ``(w, x0, ref, s_ref, d, M, low, high, v_low, v_high, free, pin, side) -> (dw,
-        margin, total)``: the step ``dw`` (states, inputs, the slacks to zero) and the
-        smallest margin at ``w + dw`` of the soft rows with zero slack (``1 - |c_k + C_k
-        dx_{k+1}|``), the input box ``[low, high]``, the voltage range (each (N n,), empty
-        without ``voltage``) and the pins' multipliers (``side`` times the cost's gradient
-        in each input: +1 for a pin at a lower bound, -1 at an upper one, 0 for none or a
-        failed rotor's). ``free`` (N n,) is 0 for an input pinned at ``pin``. ``total``,
-        the sum of ``dw``, is finite only when every entry is.
+        ``(w, x0, s_ref, low, high, v_low, v_high, free, pin, side, jx, js, defect, hx,
+        gx, c, cx) -> (dw, margin, total)``: the step ``dw`` (states, inputs, the slacks to
+        zero) and the smallest margin at ``w + dw`` of the soft rows with zero slack (``1 -
+        |c_k + C_k dx_{k+1}|``), the input box ``[low, high]``, the voltage range (each (N
+        n,), empty without ``voltage``) and the pins' multipliers (``side`` times the
+        cost's gradient in each input: +1 for a pin at a lower bound, -1 at an upper one,
+        0 for none or a failed rotor's). ``free`` (N n,) is 0 for an input pinned at
+        ``pin``. ``total``, the sum of ``dw``, is finite only when every entry is.
     """
     n_xs, n_s = n_x * (horizon + 1), n * horizon
-    args = _arguments(stages, horizon, n_x, n, n_e, voltage is not None)
-    w, x0, ref, s_ref, d, weights = (args[k] for k in _NAMES[:6])
-    limits = {key: args[key] for key in _NAMES[6:10]}
+    args = _arguments(stages, horizon, n_x, n, voltage is not None)
+    w, x0, s_ref = args["w"], args["x0"], args["s_ref"]
     states = ca.reshape(w[:n_xs], n_x, horizon + 1)
     inputs = ca.reshape(w[n_xs : n_xs + n_s], n, horizon)
-    outputs = stages(
-        states[:, :horizon],
-        inputs,
-        states[:, 1:],
-        ca.reshape(ref, n_e, horizon),
-        d,
-        ca.reshape(weights, stages.size_in(5)),
-    )
-    data = dict(zip(("jx", "js", "defect", "hx", "gx", "c", "cx"), outputs, strict=True))
-    data.update(limits, states=states, inputs=inputs)
+    data = {key: args[key] for key in (*_STAGE, "low", "high", "v_low", "v_high")}
+    data.update(states=states, inputs=inputs)
     data.update({key: ca.reshape(args[key], n, horizon) for key in ("free", "pin", "side")})
     data["q"] = input_weight * (inputs - ca.reshape(s_ref, n, horizon))
     data["delta"] = data["pin"] - inputs
@@ -268,11 +263,12 @@ class UnconstrainedStep:
     """The Riccati answer of the RTI QP, used when it is the QP's solution.
 
     ``function`` is :func:`riccati_function`'s (compiled or not); ``inputs`` the slice of
-    the inputs in the iterate. :meth:`try_step` returns the new iterate, or ``None`` when
-    it cannot give the QP's solution (then the full QP must be solved): first with only the
-    failed rotors pinned; if a row does not hold, once more with every input that left its
-    box pinned at the bound it crossed (a guess of the active set: the opposite rotor of a
-    failed one on a PNPNPN hexacopter sits at zero speed). That answer is the QP's
+    the inputs in the iterate. :meth:`solve` takes the stage Function's outputs at the
+    iterate and returns the new iterate, or ``None`` when it cannot give the QP's solution
+    (then the full QP must be solved): first with only the failed rotors pinned; if a row
+    does not hold, once more with every input that left its box pinned at the bound it
+    crossed (a guess of the active set: the opposite rotor of a failed one on a PNPNPN
+    hexacopter sits at zero speed), on the same stage data. That answer is the QP's
     solution when every other row holds and each such pin's multiplier (the cost's
     gradient in that input) pushes against its bound.
     """
@@ -281,34 +277,42 @@ class UnconstrainedStep:
         self._function = BufferedFunction(function)
         self._inputs = inputs
         self._free = self._pin = None
-
-    def set_weights(self, flat: np.ndarray) -> None:
-        """The state weights ``M_k``, flat as the stage Function takes them."""
-        self._function.args[5][:] = flat
+        self.second_pass = False
+        """The last :meth:`solve` ran the second, pinned sweep."""
+        arg = dict(zip(_NAMES, self._function.args, strict=True))
+        self._stage_args = [arg[name] for name in _STAGE]
+        self._low, self._high, self._volts = arg["low"], arg["high"], (arg["v_low"], arg["v_high"])
+        self._pin_args = [arg[name] for name in ("free", "pin", "side")]
 
     def set_limits(self, box, voltage) -> None:
         """The input box ``(low, high)`` and the voltage range (or ``None``), each (N n,)."""
-        args = self._function.args
-        args[6][:], args[7][:] = box
+        self._low[:], self._high[:] = box
         if voltage is not None:
-            args[8][:], args[9][:] = voltage
+            self._volts[0][:], self._volts[1][:] = voltage
         # A pinned input (a failed rotor's box is one point) is eliminated by the sweep.
         self._free = (box[0] < box[1]).astype(float)
         self._pin = np.array(box[0], dtype=float)
         self._pins(self._free, self._pin, 0.0)
 
     def _pins(self, free, pin, side) -> None:
-        args = self._function.args
-        args[10][:], args[11][:], args[12][:] = free, pin, side
+        args = self._pin_args
+        args[0][:], args[1][:], args[2][:] = free, pin, side
 
-    def try_step(self, w, x0, ref, s_ref, d) -> tuple[np.ndarray, np.ndarray] | None:
-        """``(w_new, dw)`` if the Riccati answer is the QP's solution, else ``None``."""
-        dw, margin, total = self._function(w, x0, ref, s_ref, d)
+    def solve(self, w, x0, s_ref, stage_data) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(w_new, dw)`` if the Riccati answer is the QP's solution, else ``None``.
+
+        ``stage_data``: the stage Function's outputs ``(jx, js, defect, hx, gx, c, cx)``
+        at ``w`` (flat nonzeros); ``s_ref`` (N n,) the input references.
+        """
+        for target, value in zip(self._stage_args, stage_data, strict=True):
+            target[:] = value
+        self.second_pass = False
+        dw, margin, total = self._function(w, x0, s_ref)
         if margin[0] >= 0.0 and math.isfinite(total[0]):
             return w + dw, dw.copy()
         if not math.isfinite(total[0]):
             return None
-        low, high = self._function.args[6], self._function.args[7]
+        low, high = self._low, self._high
         s_new = w[self._inputs] + dw[self._inputs]
         below, above = (s_new < low) & (self._free > 0), (s_new > high) & (self._free > 0)
         if not (below.any() or above.any()):
@@ -320,8 +324,10 @@ class UnconstrainedStep:
             np.where(above, high, np.where(below, low, self._pin)),
             side,
         )
+        # The same linearisation: only the sweeps run again, not the stage Jacobians.
+        self.second_pass = True
         try:
-            dw, margin, total = self._function(w, x0, ref, s_ref, d)
+            dw, margin, total = self._function()
         finally:
             self._pins(self._free, self._pin, 0.0)
         if margin[0] >= 0.0 and math.isfinite(total[0]):

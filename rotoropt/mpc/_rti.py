@@ -106,7 +106,7 @@ class ShootingQp:
         self._unconstrained = None
         if riccati:
             linear = None if voltage is None else voltage[:2]
-            fast = riccati_function(mapped, horizon, n_x, n, n_e, input_weight, linear)
+            fast = riccati_function(mapped, horizon, n_x, n, input_weight, linear)
             inputs = slice(n_x * (horizon + 1), n_x * (horizon + 1) + n * horizon)
             self._unconstrained = UnconstrainedStep(compiled_or_vm(fast, compiled)[0], inputs)
         mapped, self.compiled = compiled_or_vm(mapped, compiled)
@@ -221,8 +221,6 @@ class ShootingQp:
         # The stages take the weights M_k = W_k' W_k (see rotoropt.mpc._shooting_stage).
         squares = [wk.T @ wk for wk in weights]
         self._stages.args[5][:] = np.concatenate([m.ravel(order="F") for m in squares])
-        if self._unconstrained is not None:
-            self._unconstrained.set_weights(self._stages.args[5])
 
     def set_box(self, low: np.ndarray, high: np.ndarray, released: np.ndarray) -> None:
         """Input box (n,) per step, and the rotors (n,) bool whose voltage rows are
@@ -280,17 +278,14 @@ class ShootingQp:
 
         ``ref`` (N, n_e) references of ``x_1..x_N``; ``s_ref`` (N, n) input references.
         """
-        n_xs, n_s, _ = self.sizes
-        n_x = self.n_x
+        # The stage Jacobians once per step, for the Riccati answer and OSQP alike.
+        jx, js, dfc, hx, gx, c, cx = data = self._stage_data(w, ref, d)
         if self._unconstrained is not None:
-            found = self._unconstrained.try_step(w, x0, ref.ravel(), s_ref.ravel(), d)
+            found = self._unconstrained.solve(w, x0, s_ref.ravel(), data)
             if found is not None:
                 # The next OSQP solve starts from this step (its duals from scratch).
                 self._warm = (found[1], self._y0)
                 return SqpStep(found[0], True, False, False, False, 0, unconstrained=True)
-        jx, js, dfc, hx, gx, c, cx = self._stages(
-            w[: n_xs - n_x], w[n_xs : n_xs + n_s], w[n_x:n_xs], ref.ravel(), d
-        )
         if not all(np.all(np.isfinite(v)) for v in (jx, js, dfc, hx, gx, c, cx)):
             return self._reinitialise(w, x0, d, 0)
         values = self._values
@@ -315,6 +310,19 @@ class ShootingQp:
             time_limited=solved.time_limited,
             iterations=solved.iterations,
         )
+
+    def _stage_data(self, w: np.ndarray, ref: np.ndarray, d: np.ndarray) -> list[np.ndarray]:
+        """The stage Function's outputs ``(jx, js, defect, hx, gx, c, cx)`` at ``w`` (reused
+        buffers)."""
+        n_xs, n_s, _ = self.sizes
+        n_x = self.n_x
+        return self._stages(w[: n_xs - n_x], w[n_xs : n_xs + n_s], w[n_x:n_xs], ref.ravel(), d)
+
+    def riccati_answer(self, w, x0, ref, s_ref, d) -> tuple[np.ndarray, np.ndarray] | None:
+        """The Riccati route alone (no OSQP): ``(w_new, dw)`` when it gives the QP's
+        solution at ``w``, else ``None`` (arguments as :meth:`step`)."""
+        data = self._stage_data(w, ref, d)
+        return self._unconstrained.solve(w, x0, np.ravel(s_ref), data)
 
     def _vectors(self, w, x0, s_ref, stage_vectors):
         """OSQP's ``q``, ``l`` and ``u`` at ``w`` from the stage vectors ``(defect, gx, c)``."""
