@@ -5,12 +5,24 @@ on Glauert's equation) while the plant keeps the converged inflow: these tests b
 simplification where the module notes say it holds, and show where it stops holding.
 """
 
+import math
+
+import casadi as ca
 import numpy as np
 import pytest
 
 import rotoropt
 from rotoropt.analysis._trim import trim
-from rotoropt.mpc._nmpc_model import PREDICTION_INFLOW_STEPS, prediction_model
+from rotoropt.model._integrators import RK4
+from rotoropt.mpc._config import HoverModel, MpcConfig
+from rotoropt.mpc._nmpc_model import (
+    PREDICTION_INFLOW_STEPS,
+    PREDICTION_LAG_SUBSTEPS,
+    PREDICTION_TABLEAU,
+    lag_step,
+    prediction_model,
+)
+from rotoropt.physics._rigid_body import ATTITUDE, POSITION, RATES, VELOCITY
 
 # Body velocities (m/s): climb (-z), descents to the MPC's 3 m/s soft limit, forward flight.
 _FLIGHT = [(0, 0, -2), (0, 0, 1), (0, 0, 3), (1.3, 0, 0), (3, 0, 0), (6, 0, 0), (10, 0, 0)]
@@ -90,3 +102,31 @@ def test_prediction_model_is_built_once_and_only_when_needed(models):
 def test_model_refuses_bad_inflow_steps(steps):
     with pytest.raises(ValueError, match="inflow_steps"):
         rotoropt.Model(rotoropt.load_vehicle("crazyflie"), inflow_steps=steps)
+
+
+def test_prediction_step_against_a_fine_integration(models):
+    """The NMPC's one-step prediction (one step of Kutta's third-order method with the
+    exact lag) against 64 RK4 substeps of the same dynamics, from a tilted, turning state
+    with a command change of 3-4 % of hover thrust per rotor. Its nodes and weights in
+    time are Simpson's rule, which integrates the lag transient exp(-t / tau_cl) over a
+    step of dt / tau_cl = 3 to 2.2 % (the rates' error, from the spin-up reaction, measured
+    2.3 % of their move), 3 % allowed; position within 0.5 % (measured 0.04 %), velocity
+    and attitude 10 % (measured 8.4 and 5.2 %, their moves are small here). The rotor
+    states are the exact lag in both (1e-12)."""
+    plant = models("crazyflie")
+    config = MpcConfig()
+    hover = HoverModel(plant, config.dt, lag=True, speed_loop_gain=config.speed_loop_gain)
+    assert math.isclose(config.dt / np.max(hover.lag.time_constant), 3.0, rel_tol=0.1)
+    model = prediction_model(plant)
+    fine = lag_step(model, hover, config.dt, ca.SX, 64, RK4)
+    step = lag_step(model, hover, config.dt, ca.SX, PREDICTION_LAG_SUBSTEPS, PREDICTION_TABLEAU)
+    x = np.zeros(16)
+    x[3:12] = (1.0, -0.5, 0.2, 0.2, -0.1, 0.5, 0.3, -0.2, 0.1)
+    x[12:] = (0.02, -0.01, 0.01, -0.02)
+    command = np.array([-0.03, 0.04, 0.03, -0.03])
+    exact = np.asarray(fine(x, command, np.zeros(6))).ravel()
+    predicted = np.asarray(step(x, command, np.zeros(6))).ravel()
+    error, move = np.abs(predicted - exact), np.abs(exact - x)
+    for rows, bound in ((POSITION, 5e-3), (VELOCITY, 0.1), (ATTITUDE, 0.1), (RATES, 0.03)):
+        assert np.max(error[rows]) <= bound * np.max(move[rows]), rows
+    np.testing.assert_allclose(predicted[12:], exact[12:], rtol=0, atol=1e-12)

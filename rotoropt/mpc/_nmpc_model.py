@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from rotoropt.model._integrators import RK4, explicit_rk_step
+from rotoropt.model._integrators import RK3, RK4, ButcherTableau, explicit_rk_step
 from rotoropt.model._model import Model
 from rotoropt.physics._frames import rot_z, rotation_inertial_from_body, wrap_angle
 from rotoropt.physics._rigid_body import (
@@ -42,6 +42,7 @@ __all__ = [
     "LAG_SUBSTEPS",
     "PREDICTION_INFLOW_STEPS",
     "PREDICTION_LAG_SUBSTEPS",
+    "PREDICTION_TABLEAU",
     "lag_step",
     "prediction_model",
     "reference_function",
@@ -57,11 +58,18 @@ FLOOR = 1e-4
 # hover model to 0.3 %).
 LAG_SUBSTEPS = 2
 PREDICTION_LAG_SUBSTEPS = 1
-"""RK4 substeps of the NMPC's prediction model: one. The 2 % is of the transient's
-thrust impulse only, within a step of a command change; the disturbance estimate takes up
-what is left. The closed loop tracks as with two substeps (Crazyflie circle 0.1192 mm
-both, fast circle 2.220 against 2.221 mm, hexacopter rotor failure 1.64 against 1.63 mm), for
-0.59 times the operations of the RTI step (``docs/mpc.md``, "Solve times")."""
+"""Substeps of the NMPC's prediction model: one step of Kutta's third-order method
+(:data:`PREDICTION_TABLEAU`). Its nodes and weights (0, 1/2, 1; 1/6, 2/3, 1/6) are RK4's
+in time, so the held command's lag transient sees the same quadrature as one RK4 step:
+Simpson's rule, 2 % off the transient's thrust impulse within a step of a command change
+(the disturbance estimate takes up what is left). Against two RK4 substeps (the LTV's
+:data:`LAG_SUBSTEPS`) the closed loop tracks the same: Crazyflie circle 0.1193 mm both,
+fast circle 2.218 against 2.221 mm, hexacopter rotor failure 1.64 against 1.63 mm; one
+RK4 step gives 0.1192, 2.220 and 1.64 mm, Heun's second-order method 0.132, 2.38 and
+1.87 mm. The stage Jacobians take 0.39 times the operations of two RK4 substeps
+(``docs/mpc.md``, "Solve times"); the one-step prediction error is checked against a
+fine integration in ``tests/test_nmpc_model.py``."""
+PREDICTION_TABLEAU = RK3
 PREDICTION_INFLOW_STEPS = 0
 """Newton steps on Glauert's equation in the prediction model (module notes)."""
 
@@ -78,14 +86,15 @@ def prediction_model(model: Model, steps: int = PREDICTION_INFLOW_STEPS) -> Mode
     )
 
 
-def lag_step(model, hover, dt: float, sym, substeps: int = LAG_SUBSTEPS) -> ca.Function:
+def lag_step(model, hover, dt: float, sym, substeps: int = LAG_SUBSTEPS,
+             tableau: ButcherTableau = RK4) -> ca.Function:  # fmt: skip
     """``F(x[12 + n], s_c, d) -> x_next`` with the rotor states of the lag exact.
 
     Under a held command the lag gives ``s(t) = s_c + (s_k - s_c) exp(-t / tau_cl)``;
-    RK4 integrates the 12 rigid-body states with that ``s(t)`` and its rotor
-    acceleration ``(Omega_h / 2) ds/dt`` (:attr:`Model.dynamics_accel`, the spin-up reaction
-    with rotor inertia; time is an extra state), so the fast rotor pole is not integrated
-    explicitly (``substeps`` RK4 steps). ``hover`` is the
+    an explicit Runge-Kutta method integrates the 12 rigid-body states with that ``s(t)``
+    and its rotor acceleration ``(Omega_h / 2) ds/dt`` (:attr:`Model.dynamics_accel`, the
+    spin-up reaction with rotor inertia; time is an extra state), so the fast rotor pole
+    is not integrated explicitly (``substeps`` steps of ``tableau``). ``hover`` is the
     :class:`~rotoropt.mpc._config.HoverModel` with its lag; ``sym`` is ``ca.SX`` or
     ``ca.MX``.
     """
@@ -103,7 +112,7 @@ def lag_step(model, hover, dt: float, sym, substeps: int = LAG_SUBSTEPS) -> ca.F
     omega_dot = ca.DM(hover.omega_hover / 2.0) * ca.jacobian(rotor, elapsed)
     xdot = model.dynamics_accel(x, omega, omega_dot) + ca.DM(hover.inject[:N_BODY_STATES]) @ d
     f = ca.Function("nmpc_f", [ca.vertcat(x, elapsed), s_k, s_c, d], [ca.vertcat(xdot, 1)])
-    body = explicit_rk_step(f, dt, RK4, substeps=substeps)
+    body = explicit_rk_step(f, dt, tableau, substeps=substeps)
     full, command = sym.sym("x", N_BODY_STATES + n), sym.sym("s", n)
     moved = body(ca.vertcat(full[:N_BODY_STATES], 0), full[ROTOR_SPEEDS], command, d)[
         :N_BODY_STATES

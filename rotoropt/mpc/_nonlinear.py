@@ -1,10 +1,12 @@
 """Nonlinear MPC on the full model: multiple shooting, real-time iteration or ipopt.
 
-Prediction model: one RK4 step per control step of the plant's model with the closed-form
-inflow, driven (with ``actuator_lag``, the default) by the rotor states ``s`` of ``fly``'s
-speed loop, a first-order lag of the commands ``s_c`` solved exactly within the step, plus
-a constant acceleration disturbance ``d`` on the velocity and rate rows, estimated online
-from the one-step prediction error.
+Prediction model: one explicit Runge-Kutta step per control step of the plant's model
+with the closed-form inflow (RK4; with the lag, Kutta's third-order method, see
+:data:`~rotoropt.mpc._nmpc_model.PREDICTION_LAG_SUBSTEPS`), driven (with
+``actuator_lag``, the default) by the rotor states ``s`` of ``fly``'s speed loop, a
+first-order lag of the commands ``s_c`` solved exactly within the step, plus a constant
+acceleration disturbance ``d`` on the velocity and rate rows, estimated online from the
+one-step prediction error.
 
 Variables ``w = (x_0..x_N, s_c,0..s_c,N-1, sigma_1..sigma_N)``, positions relative to
 the vehicle, yaw unwrapped near the current yaw. Cost: a least-squares residual (the
@@ -50,6 +52,7 @@ from rotoropt.mpc._nmpc_model import (
     FLOOR,
     PREDICTION_INFLOW_STEPS,
     PREDICTION_LAG_SUBSTEPS,
+    PREDICTION_TABLEAU,
     lag_step,
     prediction_model,
     reference_function,
@@ -159,7 +162,9 @@ class NonlinearMpc:
             f = ca.Function("nmpc_f", [x, s, d], [xdot], ["x", "s", "d"], ["xdot"])
             self.step = explicit_rk_step(f, cfg.dt, RK4)
         else:
-            self.step = lag_step(predictor, hover, cfg.dt, sym, PREDICTION_LAG_SUBSTEPS)
+            self.step = lag_step(
+                predictor, hover, cfg.dt, sym, PREDICTION_LAG_SUBSTEPS, PREDICTION_TABLEAU
+            )
         # The one-step prediction and the references run every control step: compiled too.
         self._predict = BufferedFunction(compiled_or_vm(self.step, self._compiled)[0])
         e_rows = list(DISTURBANCE_ROWS)
