@@ -42,6 +42,9 @@ SPARSE = "sparse-OSQP baseline, 12 + 4 states (same QP, not condensed)"
 TINY = "TinyMPC baseline, 12 + 4 states (input box only)"
 # Issue #11's goals, as ratios of medians measured in the same run.
 GOAL_SPARSE, GOAL_TINY, GOAL_P99 = 0.1, 1.5, 3.0
+NMPC = "nonlinear MPC RTI, 12 + 4 states (default)"
+# The NMPC's goal is absolute, on the machine where docs/benchmarks.md ran 1.0 ms.
+GOAL_NMPC_MS = 0.4
 
 
 @contextlib.contextmanager
@@ -120,7 +123,7 @@ def _controllers(model, reference, compiled: bool | None):
         lambda: nmpc(model, config=lag_off, compiled=compiled),
         False,
     )
-    yield "nonlinear MPC RTI, 12 + 4 states (default)", lambda: nmpc(model, compiled=compiled), True
+    yield NMPC, lambda: nmpc(model, compiled=compiled), True
     # The RTI's baseline in the same run: the RTI before the Riccati answer and the
     # closed-form inflow (the plant's 8 Newton steps in the prediction model, OSQP always).
     yield (
@@ -220,7 +223,7 @@ def run(quick: bool = False, peers=None) -> dict:
             f"{r['capped']} | {r['rmse_mm']:.2f} | {r['build_s']:.1f} |"
         )
     lines += ["", *skipped] if skipped else []
-    rti = by.get("nonlinear MPC RTI, 12 + 4 states (default)")
+    rti = by.get(NMPC)
     previous = [r for r in rows if "previous path" in r["controller"]]
     if rti and previous:
         lines += [
@@ -231,7 +234,11 @@ def run(quick: bool = False, peers=None) -> dict:
             f"{rti['p99_ms'] / rti['median_ms']:.2f}. The RTI's QP iterations 0: "
             "the step took the exact Riccati answer (no inequality row active), OSQP otherwise.",
         ]
-    lines += ["", *_goal_lines(by), "", *_fast_circle(model, quick, compiled, figures)]
+    nmpc_goals = _nmpc_goal_lines(by, previous)
+    goals = _goal_lines(by) or (["| goal (issue #11) | measured | met |", "|---|---:|---|"]
+                                if nmpc_goals else [])  # fmt: skip
+    lines += ["", *goals, *nmpc_goals]
+    lines += ["", *_fast_circle(model, quick, compiled, figures)]
     lines += ["", *_rotor_failure(quick, compiled, figures)]
     lines += [
         "",
@@ -290,6 +297,38 @@ def _goal_lines(by: dict) -> list[str]:
             "LMPC RMSE / RMSE with OSQP every step <= 1 (no tracking loss)",
             lmpc["rmse_mm"] / osqp["rmse_mm"],
             1.0,
+        )
+    return out
+
+
+def _nmpc_goal_lines(by: dict, previous: list) -> list[str]:
+    """Issue #11's goals for the default NMPC RTI (rows of the LMPC's goal table)."""
+    rti = by.get(NMPC)
+    if rti is None:
+        return []
+
+    def row(text, value, goal):
+        return f"| {text} | {value:.3f} | {'yes' if value <= goal else 'no'} |"
+
+    out = [
+        row(
+            f"NMPC RTI median <= {GOAL_NMPC_MS:g} ms (absolute: on the quiet machine only)",
+            rti["median_ms"],
+            GOAL_NMPC_MS,
+        ),
+        row(
+            f"NMPC RTI p99 / median <= {GOAL_P99:g} (the step's CPU time)",
+            rti["cpu_p99_ms"] / rti["cpu_median_ms"],
+            GOAL_P99,
+        ),
+    ]
+    if previous:
+        out.append(
+            row(
+                "NMPC RTI RMSE / the previous path's RMSE <= 1 (no tracking loss)",
+                rti["rmse_mm"] / previous[0]["rmse_mm"],
+                1.0,
+            )
         )
     return out
 
