@@ -104,15 +104,24 @@ def test_model_refuses_bad_inflow_steps(steps):
         rotoropt.Model(rotoropt.load_vehicle("crazyflie"), inflow_steps=steps)
 
 
-def test_prediction_step_against_a_fine_integration(models):
-    """The NMPC's one-step prediction (one step of Kutta's third-order method with the
-    exact lag) against 64 RK4 substeps of the same dynamics, from a tilted, turning state
-    with a command change of 3-4 % of hover thrust per rotor. Its nodes and weights in
-    time are Simpson's rule, which integrates the lag transient exp(-t / tau_cl) over a
-    step of dt / tau_cl = 3 to 2.2 % (the rates' error, from the spin-up reaction, measured
-    2.3 % of their move), 3 % allowed; position within 0.5 % (measured 0.04 %), velocity
-    and attitude 10 % (measured 8.4 and 5.2 %, their moves are small here). The rotor
-    states are the exact lag in both (1e-12)."""
+# Command changes (relative thrust per rotor) and the allowed one-step errors per block
+# (position, velocity, attitude, rates), as fractions of the block's move.
+_SMALL_CHANGE = ((-0.03, 0.04, 0.03, -0.03), (5e-3, 0.1, 0.1, 0.03))
+_LARGE_CHANGE = ((-0.45, 0.45, 0.4, -0.4), (5e-3, 0.15, 0.1, 0.03))
+
+
+@pytest.mark.parametrize("command, bounds", [_SMALL_CHANGE, _LARGE_CHANGE], ids=["small", "large"])
+def test_prediction_step_against_a_fine_integration(models, command, bounds):
+    """The NMPC's one-step prediction (one RK4 step with the exact lag) against 64 RK4
+    substeps of the same dynamics, from a tilted, turning state. Simpson's rule integrates
+    the lag transient exp(-t / tau_cl) over a step of dt / tau_cl = 3 to 2.2 %.
+    Small change (3-4 % of hover thrust per rotor), measured: position 0.02 %, velocity
+    7.0 %, attitude 5.7 %, rates 2.3 % of their moves (their moves are small here). Large
+    change (40-45 %, a saturated figure-eight's): position 0.05 %, velocity 12.8 %,
+    attitude 5.5 %, rates 2.0 %; Kutta's third-order method, with the same nodes in time,
+    gives 22 % and 4.2 % there (and doubled the NMPC's figure-eight RMSE), so the bounds
+    of 15 % and 3 % tell the two apart. The rotor states are the exact lag in both
+    (1e-12)."""
     plant = models("crazyflie")
     config = MpcConfig()
     hover = HoverModel(plant, config.dt, lag=True, speed_loop_gain=config.speed_loop_gain)
@@ -123,10 +132,10 @@ def test_prediction_step_against_a_fine_integration(models):
     x = np.zeros(16)
     x[3:12] = (1.0, -0.5, 0.2, 0.2, -0.1, 0.5, 0.3, -0.2, 0.1)
     x[12:] = (0.02, -0.01, 0.01, -0.02)
-    command = np.array([-0.03, 0.04, 0.03, -0.03])
+    command = np.array(command)
     exact = np.asarray(fine(x, command, np.zeros(6))).ravel()
     predicted = np.asarray(step(x, command, np.zeros(6))).ravel()
     error, move = np.abs(predicted - exact), np.abs(exact - x)
-    for rows, bound in ((POSITION, 5e-3), (VELOCITY, 0.1), (ATTITUDE, 0.1), (RATES, 0.03)):
+    for rows, bound in zip((POSITION, VELOCITY, ATTITUDE, RATES), bounds, strict=True):
         assert np.max(error[rows]) <= bound * np.max(move[rows]), rows
     np.testing.assert_allclose(predicted[12:], exact[12:], rtol=0, atol=1e-12)

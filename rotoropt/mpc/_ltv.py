@@ -9,7 +9,7 @@ shifted by one step, ``U_bar = (s_1, ..., s_{N-1}, s_{N-1})``:
 - ``X_bar`` is the forward simulation of ``U_bar`` from the measured state with the
   model's own discrete step (:func:`heading_step`: two RK4 substeps of
   :attr:`Model.dynamics` with the exact rotor lag, written in the LMPC's heading
-  coordinates; the NMPC predicts with one third-order step instead), with the current
+  coordinates; the NMPC predicts with one RK4 step instead), with the current
   disturbance estimate;
 - ``A_k = dF/dx`` and ``B_k = dF/ds`` are CasADi's Jacobians of that step at
   ``(x_bar_k, u_bar_k)``: one symbolic model, no second copy of the physics;

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from rotoropt.model._integrators import RK3, RK4, ButcherTableau, explicit_rk_step
+from rotoropt.model._integrators import RK4, ButcherTableau, explicit_rk_step
 from rotoropt.model._model import Model
 from rotoropt.physics._frames import rot_z, rotation_inertial_from_body, wrap_angle
 from rotoropt.physics._rigid_body import (
@@ -58,18 +58,20 @@ FLOOR = 1e-4
 # hover model to 0.3 %).
 LAG_SUBSTEPS = 2
 PREDICTION_LAG_SUBSTEPS = 1
-"""Substeps of the NMPC's prediction model: one step of Kutta's third-order method
-(:data:`PREDICTION_TABLEAU`). Its nodes and weights (0, 1/2, 1; 1/6, 2/3, 1/6) are RK4's
-in time, so the held command's lag transient sees the same quadrature as one RK4 step:
-Simpson's rule, 2 % off the transient's thrust impulse within a step of a command change
-(the disturbance estimate takes up what is left). Against two RK4 substeps (the LTV's
-:data:`LAG_SUBSTEPS`) the closed loop tracks the same: Crazyflie circle 0.1193 mm both,
-fast circle 2.218 against 2.221 mm, hexacopter rotor failure 1.64 against 1.63 mm; one
-RK4 step gives 0.1192, 2.220 and 1.64 mm, Heun's second-order method 0.132, 2.38 and
-1.87 mm. The stage Jacobians take 0.39 times the operations of two RK4 substeps
-(``docs/mpc.md``, "Solve times"); the one-step prediction error is checked against a
-fine integration in ``tests/test_nmpc_model.py``."""
-PREDICTION_TABLEAU = RK3
+"""Substeps of the NMPC's prediction model: one RK4 step (:data:`PREDICTION_TABLEAU`).
+Simpson's rule integrates the held command's lag transient within the step to 2 % of its
+thrust impulse (the disturbance estimate takes up what is left). Against two RK4
+substeps (the LTV's :data:`LAG_SUBSTEPS`) the closed loop tracks the same: Crazyflie
+circle 0.1192 against 0.1193 mm, fast circle 2.220 against 2.221 mm, hexacopter rotor
+failure 1.64 against 1.63 mm, the comparison's figure-eight beyond the tilt limit 327.6
+against 321.0 mm. Kutta's third-order method (the same nodes and weights in time) gave
+the same on the first three but 655 mm on the figure-eight: with command changes of 40-50
+% of hover thrust per rotor in one step its one-step velocity error is 22 % of the move
+(one RK4 step 13 %, two substeps 1 %), and the saturated RTI then stops short. The stage
+Jacobians take about 0.6 times the operations of two RK4 substeps (``docs/mpc.md``,
+"Solve times"); the one-step prediction error is checked against a fine integration in
+``tests/test_nmpc_model.py``, for a small and a large command change."""
+PREDICTION_TABLEAU = RK4
 PREDICTION_INFLOW_STEPS = 0
 """Newton steps on Glauert's equation in the prediction model (module notes)."""
 

@@ -1,7 +1,7 @@
 """Nonlinear MPC on the full model: multiple shooting, real-time iteration or ipopt.
 
 Prediction model: one explicit Runge-Kutta step per control step of the plant's model
-with the closed-form inflow (RK4; with the lag, Kutta's third-order method, see
+with the closed-form inflow (RK4, one step; see
 :data:`~rotoropt.mpc._nmpc_model.PREDICTION_LAG_SUBSTEPS`), driven (with
 ``actuator_lag``, the default) by the rotor states ``s`` of ``fly``'s speed loop, a
 first-order lag of the commands ``s_c`` solved exactly within the step, plus a constant
