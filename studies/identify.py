@@ -100,7 +100,7 @@ def run(duration: float, seed: int = 3, expected: bool = True) -> tuple[dict, ob
     log = ident.log_from_flight(flight, rate=100.0, source=f"{VEHICLE} excitation flight")
     rng = np.random.default_rng(seed + 1)
     state = log.state + rng.normal(size=log.state.shape) * NOISE.std
-    log = dataclasses.replace(log, state=state, voltage=None)
+    log = ident.FlightLog(log.time, state, log.rotor_speed, None, log.source)
     progress(f"fitting {', '.join(FIT)} to {log.time.size} samples")
     start, cpu = time.perf_counter(), time.process_time()
     result = ident.identify(perturbed(vehicle), log, FIT)
@@ -240,29 +240,15 @@ torque go with the square of the speed, and the mean square exceeds the square o
 mean by the variance. When the controller answers sensor noise and turbulence at 1 kHz,
 the rotor speeds of rotoropt's flight jitter inside each 10 ms interval: in the study's
 60 s flight below their mean square is 0.6 % above the square of their mean on average.
-So a log from a simulator's own samples (`log_from_flight`, rotoropt's CSV resampled)
-carries each rotor's interval variance as well (`FlightLog.rotor_speed_variance`, from
-the square of the linear interpolant); a log of means only (ESC telemetry, a generic CSV,
-ULog) has none, taken as zero. The step adds `1/2 sum_i var_i d2f/dOmega_i^2`, with the
-second derivatives CasADi's of the model's own dynamics, where `var_i` is the logged
-variance less what the step's RK4 stages already see of the quadratic profile
-(`slope^2 dt^2 / 12 + curvature^2 dt^4 / 72`, Simpson's weights): the step's mean square
-of each speed is then the logged one, while the terms linear in the speed (rotor drag,
-the rotors' momentum) see the mean. For the quadratic rotor this is exact (the dynamics
-are quadratic in each speed, with no products of two rotors' speeds); for BEMT or
-momentum-theory rotors it is the second-order term of an expansion. Against means alone
-it took the coverage below from 11 to 18 of 30 intervals, with kT, I_xx and I_yy inside
-in 5 of 6 seeds each; the noise-free fits (tests) still recover every parameter,
-rotor drag within 1 %. The yaw-rate residual is the largest: the rotors' angular momentum
-follows their speed at each instant, which the interval means do not hold either; it
-alternates from sample to sample (lag-1 autocorrelation -0.3). Voltages averaged over an
-interval misstate a motor whose speed loop is faster than the log: fit motor constants
-from logs well above the speed loop's bandwidth.
+The yaw-rate residual is the largest: the rotors' angular momentum follows their speed
+at each instant, which the interval means do not hold either; it alternates from sample
+to sample (lag-1 autocorrelation -0.3). Voltages averaged over an interval misstate a
+motor whose speed loop is faster than the log: fit motor constants from logs well above
+the speed loop's bandwidth.
 
-**What still biases the fit in turbulence (measured; not yet fixed): the yaw axis.** I_zz
-lands 0.5-0.9 % above the truth in every seed, against +-0.26-0.33 %, and kQ misses in 2
-of 6. Measured before the variance was carried, on the study's flight (seed 3, 60 s) and
-on 20 s variants of it:
+**What biases the fit in turbulence (measured; not yet fixed).** The estimates of kT and
+the inertia land above the truth in most seeds (coverage table below). Measured on the
+study's flight (seed 3, 60 s) and on 20 s variants of it:
 
 * *Not the wind model.* A wind linear in time over each segment (six nuisance states per
   segment instead of three) left the errors as they were (I_xx +0.42 % both ways), and
@@ -277,11 +263,19 @@ on 20 s variants of it:
   autocorrelation within +-0.1 for every signal but the yaw rate), and the Newey-West
   bandwidth (0 to 16 neighbouring segments) moves the intervals by less than 15 %: the
   sandwich is not too narrow for the scatter, the estimates are shifted.
+* *The speeds' variation inside an interval.* The same noisy turbulent flight logged with
+  interval root mean squares instead of means took I_xx from +0.42 % to -0.19 % and kT
+  from +0.20 % to -0.06 %, all five inside their intervals. That is not a fix: another
+  seed (6) still missed on the yaw axis (kQ -1.7 %, against +-0.97 %), and the terms
+  linear in the speed (rotor drag, the rotors' momentum) want the mean: on a noise-free
+  flight root mean squares moved the fitted rotor drag from +0.005 % to +1.2 %. A log
+  that carries both the mean and the mean square of each rotor's speed, the model's
+  quadratic terms fed the one and its linear terms the other, is the remedy this points
+  to; ESC telemetry carries only the mean.
 
-Until the yaw axis is understood (the rotors' momentum inside an interval is the lead)
-the intervals of I_zz and kQ in turbulence with a jittering speed loop are not a
-guarantee (every error stays below 2 %); in calm air, from a log whose speeds do not
-jitter inside an interval (the rotorpy log below), they cover.
+Until then the intervals in turbulence with a jittering speed loop are not a guarantee
+(every error stays below 2 %); in calm air, from a log whose speeds do not jitter inside
+an interval (the rotorpy log below), they cover.
 
 ## Experiment design
 

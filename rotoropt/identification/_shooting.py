@@ -117,9 +117,9 @@ def motor_substeps(model: Model, dt: float) -> int:
 
 def _step(model: Model, dt: float, motors: bool, z, p) -> ca.Function:
     """One RK4 step ``(x, u, z) -> x_next`` of the model at ``p(z)`` (``z`` the symbols
-    ``p`` is made of): voltages ``u`` held over the step, or the rotors at the interval's
-    speed profile ``u[:3n]`` with the variance ``u[3n:]`` about it (:func:`speed_profile`).
-    The state ends with the wind (NED m/s), constant over a segment."""
+    ``p`` is made of): voltages ``u`` held
+    over the step, or the rotors at the interval's mean speed ``u[:n]`` changing at the
+    rate ``u[n:]``. The state ends with the wind (NED m/s), constant over a segment."""
     n = model.n_rotors
     if motors:
         x, volts = ca.SX.sym("x", N_BODY_STATES + n + 3), ca.SX.sym("u", n)
@@ -132,10 +132,9 @@ def _step(model: Model, dt: float, motors: bool, z, p) -> ca.Function:
     # The time fraction tau of the step rides along as the last state (tau_dot = 1/dt,
     # which RK4 integrates exactly), so each stage sees the rotor speed of its time: the
     # quadratic through the interval with mean u[:n], slope u[n:2n] and curvature
-    # u[2n:3n] at the interval's middle (see :func:`speed_profile`).
-    xa = ca.SX.sym("x", 16)
-    mean, slope, curvature, excess = (ca.SX.sym(k, n) for k in ("mean", "slope", "curv", "var"))
-    u = ca.vertcat(mean, slope, curvature, excess)
+    # u[2n:] at the interval's middle (see :func:`speed_profile`).
+    xa, u = ca.SX.sym("x", 16), ca.SX.sym("u", 3 * n)
+    mean, slope, curvature = u[:n], u[n : 2 * n], u[2 * n :]
     s = (xa[15] - 0.5) * dt  # time from the interval's middle
     speed = mean + s * slope + (s**2 - dt**2 / 12) * curvature
     acceleration = slope + 2 * s * curvature
@@ -144,37 +143,15 @@ def _step(model: Model, dt: float, motors: bool, z, p) -> ca.Function:
     body = model._dynamics_accel_param(
         xa[:N_BODY_STATES], speed, acceleration, xa[N_BODY_STATES : N_BODY_STATES + 3], p
     )
-    body = body + _jitter(body, mean, excess)
     f = ca.Function("f", [xa, u, z], [ca.vertcat(body, 0, 0, 0, 1 / dt)])
     augmented = explicit_rk_step(f, dt, RK4)
     x = ca.SX.sym("x", 15)
     return ca.Function("step", [x, u, z], [augmented(ca.vertcat(x, 0), u, z)[:15]])
 
 
-def _jitter(body: ca.SX, mean: ca.SX, excess: ca.SX) -> ca.SX:
-    """``1/2 sum_i var_i d2(body)/d Omega_i^2``: the interval average of the dynamics
-    minus their value at the speed profile, for speeds that jitter about the profile with
-    variance ``excess`` (n,) rad^2/s^2 (Taylor to second order in each speed).
-
-    The derivatives are CasADi's, of the model's own expression (``d speed / d mean`` is
-    1, so they are taken along the mean). The quadratic rotor (``k_T Omega^2``,
-    ``k_Q Omega^2``, rotor drag and momentum linear in Omega) is exactly quadratic in each
-    speed and sums over the rotors without cross terms, so for it the average is exact
-    (cross-rotor covariances do not enter); for BEMT or momentum-theory rotors it is the
-    second-order term of an expansion that stops holding when the jitter is a sizable
-    fraction of the speed.
-    """
-    gradient = ca.jacobian(body, mean)
-    terms = [excess[i] * ca.jacobian(gradient[:, i], mean[i]) for i in range(mean.numel())]
-    return 0.5 * sum(terms[1:], terms[0])
-
-
-def speed_profile(
-    time: np.ndarray, mean: np.ndarray, variance: np.ndarray | None = None
-) -> np.ndarray:
-    """(N - 1, 4 n): per interval the mean, slope (rad/s^2) and curvature (rad/s^3) of the
-    rotor speeds at its middle, from their interval means (N, n), and the variance
-    (rad^2/s^2) about that profile.
+def speed_profile(time: np.ndarray, mean: np.ndarray) -> np.ndarray:
+    """(N - 1, 3 n): per interval the mean, slope (rad/s^2) and curvature (rad/s^3) of the
+    rotor speeds at its middle, from their interval means (N, n).
 
     The interval means fix the rotors' turns at every sample time exactly; the cubic
     spline through those turns (not-a-knot) is C2, so its derivative, the speed, is a
@@ -182,13 +159,6 @@ def speed_profile(
     derivative, the rotors' acceleration, is continuous. Central differences of the
     means instead put a kink in the acceleration at every sample and lag it: the rotor
     inertia's reaction on the yaw axis then left the largest residual of a fit.
-
-    The logged ``variance`` (N, n) (None: zero) less the profile's own variance as the
-    RK4 step sees it is what the step adds through :func:`_jitter`, so that the step's
-    mean square of each speed is the logged one. RK4 weighs a function of time only by
-    Simpson's rule, which gives the profile ``slope^2 dt^2 / 12 + curvature^2 dt^4 / 72``
-    (the exact average has ``/ 180``; a 3 s noise-free log of steep speed changes fitted
-    rotor drag 0.6 % off with it, within 0.1 % with Simpson's).
     """
     from scipy.interpolate import CubicSpline
 
@@ -196,12 +166,7 @@ def speed_profile(
     turns = np.vstack([np.zeros(mean.shape[1]), np.cumsum(mean[:-1] * dt[:, None], axis=0)])
     spline = CubicSpline(time, turns, axis=0, bc_type="not-a-knot")
     middle = time[:-1] + 0.5 * dt
-    slope, curvature = spline(middle, 2), 0.5 * spline(middle, 3)
-    excess = np.zeros_like(slope)
-    if variance is not None:
-        h = dt[:, None]
-        excess = variance[:-1] - slope**2 * h**2 / 12 - curvature**2 * h**4 / 72
-    return np.hstack([mean[:-1], slope, curvature, excess])
+    return np.hstack([mean[:-1], spline(middle, 2), 0.5 * spline(middle, 3)])
 
 
 #: Compiler flags: -O1 compiles the ~80k-instruction step Jacobian in a third of -O3's
@@ -270,11 +235,7 @@ def shooting(
     # The wind is never logged: each segment estimates its own (a nuisance like the node).
     signals = np.hstack([signals, np.full((log.time.size, 3), np.nan)])
     names = names + WIND_NAMES
-    inputs = (
-        log.voltage[:-1]
-        if motors
-        else speed_profile(log.time, log.rotor_speed, log.rotor_speed_variance)
-    )
+    inputs = log.voltage[:-1] if motors else speed_profile(log.time, log.rotor_speed)
     mask = np.isfinite(signals).astype(float)
     count = -(-log.time.size // samples)
     return Shooting(
