@@ -267,20 +267,29 @@ def test_halves_never_fork_a_process_that_runs_other_threads(small_problem):
             np.testing.assert_array_equal(a, b)
 
 
-def test_ms_constraint_equals_the_scalar_sx_route(small_problem):
-    """The MX constraint over the frequency grid (tuning/_ms.py) computes the values of
-    ``input_sensitivity_function`` with the same operations: equal bit for bit."""
-    from rotoropt.pid._gains import GAIN_NAMES
-    from rotoropt.pid._margins_input import input_sensitivity_function
+def test_ms_constraint_equals_numpys_complex_inverse(small_problem):
+    """The Ms constraint (the embedded 8 x 8 real inverse, mapped over the frequency grid)
+    against numpy's complex inverse of ``I + L(j w)`` from the same loop on numbers: equal
+    to rounding (1e-12 relative: an 8 x 8 solve against a 4 x 4 complex one, |S| ~ 1),
+    channel-major as the labels say, at three points of the decision space."""
+    from rotoropt.pid._margins_input import _loop_pairs
+    from rotoropt.pid._margins_loops import frequency_grid
 
     _, gains, _, problem = small_problem
-    scalar, labels, _ = input_sensitivity_function(
-        problem.channels, problem.system, len(GAIN_NAMES), points=problem.options.ms_points
+    channels = problem.channels
+    omega = frequency_grid(
+        min(c.loops[0].sample_time for c in channels), points=problem.options.ms_points
     )
-    assert labels == problem.labels
+    assert len(problem.labels) == 4 * omega.size
+    assert problem.labels[0].startswith("|S_in| collective @")
+    assert problem.labels[-1].startswith("|S_in| yaw @")
     for shift in (0.0, 0.3, -0.4):
         theta = problem.theta_of(gains) + shift
-        np.testing.assert_array_equal(
-            np.asarray(problem.constraint_ms(theta)).ravel(),
-            np.asarray(scalar(problem.gains(theta))).ravel(),
+        g = ca.DM(problem.gains(theta))
+        rows_re, rows_im = _loop_pairs(channels, problem.system, g, omega)
+        re = np.stack([np.asarray(r, float) for r in rows_re], axis=1)
+        im = np.stack([np.asarray(r, float) for r in rows_im], axis=1)
+        s_ii = np.abs(np.diagonal(np.linalg.inv(np.eye(4) + re + 1j * im), axis1=1, axis2=2))
+        np.testing.assert_allclose(
+            np.asarray(problem.constraint_ms(theta)).ravel(), s_ii.T.ravel(), rtol=1e-12
         )

@@ -45,6 +45,7 @@ __all__ = [
     "disk_margin_mimo",
     "input_loop_function",
     "input_margins",
+    "input_sensitivity",
     "input_sensitivity_function",
 ]
 
@@ -129,31 +130,61 @@ def input_loop_function(
     return ca.Function("input_loop", [gains], [re, im], ["gains"], ["L_re", "L_im"])
 
 
+def _structure(channels, system, n_gains: int, omega: np.ndarray) -> np.ndarray:
+    """(16,) bool: the entries of ``L`` (row-major) that are not structurally zero."""
+    re, im = input_loop_function(channels, system, n_gains, omega[:1])(ca.SX.sym("g", n_gains))
+    return np.array([not (re[0, k].is_zero() and im[0, k].is_zero()) for k in range(16)])
+
+
+def _sensitivity_at(structure: np.ndarray) -> ca.Function:
+    """``(Re L, Im L) (16,) -> |S_ii| (4,)`` at one frequency, ``L`` row-major; the entries
+    the hover linearisation leaves structurally zero stay zero, so a decoupled vehicle
+    costs four divisions."""
+    re, im = ca.SX.sym("L_re", 16), ca.SX.sym("L_im", 16)
+    zero = ca.SX(0)
+    lr = ca.reshape(ca.vertcat(*[re[k] if structure[k] else zero for k in range(16)]), 4, 4).T
+    li = ca.reshape(ca.vertcat(*[im[k] if structure[k] else zero for k in range(16)]), 4, 4).T
+    # The complex inverse through its real embedding [[R, -I], [I, R]].
+    embedded = ca.blockcat([[ca.DM.eye(4) + lr, -li], [li, ca.DM.eye(4) + lr]])
+    inverse = ca.solve(embedded, ca.DM.eye(8))
+    values = [ca.sqrt(inverse[i, i] ** 2 + inverse[i + 4, i] ** 2) for i in range(4)]
+    return ca.Function("input_sensitivity_at", [re, im], [ca.vertcat(*values)])
+
+
+def input_sensitivity(
+    channels: tuple[Channel, ...],
+    system: control.StateSpace,
+    gains: ca.MX,
+    *,
+    points: int = 120,
+) -> tuple[ca.MX, tuple[str, ...], np.ndarray]:
+    """``|S_ii(j omega)|`` of the four actuator channels as an MX expression of ``gains``.
+
+    ``S = (I + L)^-1`` at the plant input with the whole cascade closed; ``S_ii`` is the
+    sensitivity of channel ``i`` broken alone. ``L(j omega)`` is evaluated on MX row
+    vectors over the frequency grid (one node per operation for the whole grid) and the
+    inverse is written once for one frequency and mapped, so its Jacobian builds in
+    milliseconds (one scalar SX graph per frequency took 1.5 - 3 s for the tuner's 16
+    directions). Returns the expression (4 points,) (channel-major), one label per entry
+    and the frequency grid (rad/s, to the inner loop's Nyquist frequency).
+    """
+    omega = frequency_grid(min(c.loops[0].sample_time for c in channels), points=points)
+    rows_re, rows_im = _loop_pairs(channels, system, gains, omega)
+    re = ca.horzcat(*rows_re)  # (points, 16): row i of L occupies columns 4i..4i+3
+    im = ca.horzcat(*rows_im)
+    structure = _structure(channels, system, gains.numel(), omega)
+    at = _sensitivity_at(structure).map(omega.size)
+    labels = tuple(f"|S_in| {_NAMES[a]} @ {w:.3g} rad/s" for a in _ORDER for w in omega)
+    return ca.vec(at(re.T, im.T).T), labels, omega  # (points, 4) -> channel-major
+
+
 def input_sensitivity_function(
     channels: tuple[Channel, ...], system: control.StateSpace, n_gains: int, *, points: int = 120
 ) -> tuple[ca.Function, tuple[str, ...], np.ndarray]:
-    """``|S_ii(j omega)|`` of the four actuator channels, as a CasADi Function of the gains.
-
-    ``S = (I + L)^-1`` at the plant input with the whole cascade closed; ``S_ii`` is the
-    sensitivity of channel ``i`` broken alone. Returns the Function ``gains -> (4 points,)``
-    (channel-major), one label per entry and the frequency grid (rad/s, to the inner loop's
-    Nyquist frequency).
-    """
-    omega = frequency_grid(min(c.loops[0].sample_time for c in channels), points=points)
-    loop = input_loop_function(channels, system, n_gains, omega)
-    gains = ca.SX.sym("gains", n_gains)
-    re, im = loop(gains)
-    values = [[] for _ in _ORDER]
-    for k in range(omega.size):
-        lr = ca.reshape(re[k, :], 4, 4).T
-        li = ca.reshape(im[k, :], 4, 4).T
-        # The complex inverse through its real embedding [[R, -I], [I, R]].
-        embedded = ca.blockcat([[ca.DM.eye(4) + lr, -li], [li, ca.DM.eye(4) + lr]])
-        inverse = ca.solve(embedded, ca.DM.eye(8))
-        for i in range(4):
-            values[i].append(ca.sqrt(inverse[i, i] ** 2 + inverse[i + 4, i] ** 2))
-    labels = tuple(f"|S_in| {_NAMES[a]} @ {w:.3g} rad/s" for a in _ORDER for w in omega)
-    out = ca.vertcat(*[ca.vertcat(*v) for v in values])
+    """:func:`input_sensitivity` as a CasADi Function ``gains (n_gains,) -> (4 points,)``,
+    with its labels and frequency grid."""
+    gains = ca.MX.sym("gains", n_gains)
+    out, labels, omega = input_sensitivity(channels, system, gains, points=points)
     return ca.Function("input_sensitivity", [gains], [out], ["gains"], ["S"]), labels, omega
 
 

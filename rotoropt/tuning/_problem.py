@@ -21,8 +21,8 @@ from rotoropt.model._model import Model
 from rotoropt.physics._rigid_body import N_BODY_STATES
 from rotoropt.pid._gains import GAIN_NAMES, PidGains, gain_layout
 from rotoropt.pid._margins import hover_channels
+from rotoropt.pid._margins_input import input_sensitivity
 from rotoropt.tuning._function import SimulationFunction
-from rotoropt.tuning._ms import input_sensitivity_mx
 from rotoropt.tuning._objective import build_objective, dispersions
 from rotoropt.tuning._options import TuningOptions
 
@@ -184,18 +184,15 @@ def _ms_constraint(channels, system, base, mapping, log, options: TuningOptions)
 
     An MX Function of theta (the gain mapping and the log-gains' ``exp`` inlined) whose
     loop transfer functions are row vectors over the frequency grid
-    (:func:`rotoropt.tuning._ms.input_sensitivity_mx`): ipopt's constraint Jacobian of 16
-    columns builds in milliseconds (the scalar SX graph of
-    ``input_sensitivity_function`` took 1.5 - 3 s), for the same values."""
+    (:func:`rotoropt.pid._margins_input.input_sensitivity`): ipopt's constraint Jacobian of
+    16 columns builds in milliseconds."""
     if options.ms_max is None:
         return None, np.zeros(0), ()
     n = mapping.shape[1]
     theta = ca.MX.sym("theta", n)
     unscaled = ca.vertcat(*[ca.exp(theta[j]) if log[j] else theta[j] for j in range(n)])
     gains = ca.DM(base) + ca.DM(mapping) @ unscaled
-    sensitivity, labels = input_sensitivity_mx(
-        channels, system, gains, len(GAIN_NAMES), options.ms_points
-    )
+    sensitivity, labels, _ = input_sensitivity(channels, system, gains, points=options.ms_points)
     constraint = ca.Function("ms", [theta], [sensitivity])
     return constraint, np.full(len(labels), float(options.ms_max) / _MS_SAFETY), labels
 
