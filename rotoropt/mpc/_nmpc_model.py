@@ -45,6 +45,7 @@ __all__ = [
     "PREDICTION_TABLEAU",
     "lag_step",
     "prediction_model",
+    "prediction_step",
     "reference_function",
     "soft_quantities",
     "state_error",
@@ -148,6 +149,22 @@ def soft_quantities(x, faces):
     velocity in the heading frame."""
     heading = rotation_inertial_from_body(x[6], x[7], 0) @ x[VELOCITY]
     return ca.vertcat(ca.DM(faces) @ x[6:8], heading)
+
+
+def prediction_step(predictor: Model, hover, dt: float, sym) -> ca.Function:
+    """``F(x, s_c, d) -> x_next``: the NMPC's one-step prediction with ``predictor``
+    (:func:`prediction_model`). With the actuator lag, :func:`lag_step` with
+    :data:`PREDICTION_LAG_SUBSTEPS` and :data:`PREDICTION_TABLEAU`; without it, one RK4 step
+    at the commanded speeds ``Omega_h sqrt(max(1 + s_c, FLOOR))``. ``d`` (6,) is the
+    acceleration disturbance on the velocity and rate rows (``hover.inject``)."""
+    if hover.lag is not None:
+        return lag_step(predictor, hover, dt, sym, PREDICTION_LAG_SUBSTEPS, PREDICTION_TABLEAU)
+    n = predictor.n_rotors
+    x, s, d = sym.sym("x", N_BODY_STATES), sym.sym("s", n), sym.sym("d", 6)
+    omega = hover.omega_hover * ca.sqrt(ca.fmax(1 + s, FLOOR))
+    xdot = predictor.dynamics(x, omega) + ca.DM(hover.inject) @ d
+    f = ca.Function("nmpc_f", [x, s, d], [xdot], ["x", "s", "d"], ["xdot"])
+    return explicit_rk_step(f, dt, RK4)
 
 
 def reference_function(hover, horizon: int, n_rotors: int) -> ca.Function:

@@ -34,7 +34,6 @@ import numpy as np
 from rotoropt._util.codegen import compiled_or_vm
 from rotoropt._util.fast_call import BufferedFunction
 from rotoropt._util.threads import one_blas_thread
-from rotoropt.model._integrators import RK4, explicit_rk_step
 from rotoropt.model._model import Model
 from rotoropt.model._resolve import as_model
 from rotoropt.mpc._config import (
@@ -49,12 +48,9 @@ from rotoropt.mpc._health import health_plan
 from rotoropt.mpc._hover import input_box, measured_rotor_states, terminal_weight
 from rotoropt.mpc._nmpc_ipopt import IpoptReference
 from rotoropt.mpc._nmpc_model import (
-    FLOOR,
     PREDICTION_INFLOW_STEPS,
-    PREDICTION_LAG_SUBSTEPS,
-    PREDICTION_TABLEAU,
-    lag_step,
     prediction_model,
+    prediction_step,
     reference_function,
     soft_quantities,
     state_error,
@@ -155,16 +151,7 @@ class NonlinearMpc:
         nx = self.n_states
         predictor = self.prediction_model = prediction_model(self.model, self._inflow_steps)
         sym = ca.SX if predictor.symbol is ca.SX else ca.MX
-        x, s, d = sym.sym("x", N_BODY_STATES), sym.sym("s", n), sym.sym("d", 6)
-        if hover.lag is None:
-            omega = hover.omega_hover * ca.sqrt(ca.fmax(1 + s, FLOOR))
-            xdot = predictor.dynamics(x, omega) + ca.DM(hover.inject) @ d
-            f = ca.Function("nmpc_f", [x, s, d], [xdot], ["x", "s", "d"], ["xdot"])
-            self.step = explicit_rk_step(f, cfg.dt, RK4)
-        else:
-            self.step = lag_step(
-                predictor, hover, cfg.dt, sym, PREDICTION_LAG_SUBSTEPS, PREDICTION_TABLEAU
-            )
+        self.step = prediction_step(predictor, hover, cfg.dt, sym)
         # The one-step prediction and the references run every control step: compiled too.
         self._predict = BufferedFunction(compiled_or_vm(self.step, self._compiled)[0])
         e_rows = list(DISTURBANCE_ROWS)
