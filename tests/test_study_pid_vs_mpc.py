@@ -96,3 +96,28 @@ def test_script_and_cli_entry():
     assert "--full" in done.stdout and "--quiet" in done.stdout
     args = build_parser().parse_args(["compare", "--full", "--out", "x", "--quiet"])
     assert args.full and args.out == "x" and args.quiet and callable(args.run)
+
+
+def test_readme_main_job_installs_what_the_study_needs():
+    """On a fresh machine the README's main-job command must install the extras the study
+    imports: its Monte-Carlo part flies ``rotoropt.sim.sweep``, which needs xarray and Dask
+    (with ``pip install -e .`` alone it stopped with an ImportError)."""
+    import re
+    import tomllib
+
+    root = Path(__file__).resolve().parents[1]
+    line = next(
+        text
+        for text in (root / "README.md").read_text().splitlines()
+        if text.startswith("pip install") and "studies/pid_vs_mpc.py" in text
+    )
+    extras = re.search(r"\.\[([^\]]*)\]", line)
+    assert extras, line
+    optional = tomllib.loads((root / "pyproject.toml").read_text())["project"]
+    installed = " ".join(
+        dep
+        for extra in extras.group(1).split(",")
+        for dep in optional["optional-dependencies"][extra]
+    )
+    for package in ("xarray", "dask"):
+        assert package in installed, (package, line)
