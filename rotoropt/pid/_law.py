@@ -293,8 +293,26 @@ def inner_update(
     saturation, saturated = _saturation_flags(
         mix.thrust - thrust, thrust, rp_saturated, yaw_saturated
     )
+    # The outer loop holds its set point for a whole outer period, but the rate
+    # feed-forward above turns the vehicle along the reference meanwhile: a held set point
+    # would pull it back until the next outer update (a sawtooth at the outer rate in the
+    # rotor commands, +-10 % of the hover speed on the hexacopter's 0.2 Hz circle). So the
+    # set point moves on with its own feed-forwards, the acceleration along the (limited)
+    # jerk, within the tilt and vertical limits, and the yaw along the yaw-rate
+    # feed-forward, until the outer loop sets it again.
+    limits = (gravity, g["max_tilt"], g["max_accel_up"], g["max_accel_down"])
+    acc_next, _ = _limited_acceleration(acc + state[sl["jerk_ff"]] * period, *limits)
+    yaw_next = yaw_ref + state[sl["yaw_rate_ff"]] * period
     new_state = ca.vertcat(
-        state[: sl["rate_int"].start], new_integral, rates, dfilt, saturation, omega_cmd
+        state[: sl["acc_des"].start],
+        acc_next,
+        yaw_next,
+        state[sl["yaw_rate_ff"].start : sl["rate_int"].start],
+        new_integral,
+        rates,
+        dfilt,
+        saturation,
+        omega_cmd,
     )
     return InnerOutput(
         state=new_state,
