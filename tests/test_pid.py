@@ -10,6 +10,7 @@ import rotoropt
 from rotoropt.physics import wrap_angle
 from rotoropt.pid._gains import default_gains
 from rotoropt.pid._law import (
+    _attitude_rate_feedforward,
     controller_state_size,
     inner_update,
     outer_update,
@@ -180,6 +181,39 @@ def test_jerk_feedforward_does_not_push_past_the_tilt_limit(setup):
     h = 1e-6  # s; the tilt of acc + h jerk moves by O(h^2) only (1e-12 rad)
     assert abs(tilt(acc + h * jerk) - tilt(acc)) < 1e-10
     assert np.linalg.norm(jerk) > 1.0  # the direction still turns
+
+
+def test_held_set_point_moves_on_with_its_feedforwards(setup):
+    """Between outer updates the inner loop advances the acceleration set point along the
+    stored jerk (within the limits) and the yaw along the yaw-rate feed-forward, so the
+    attitude set point it tracks agrees with the rate feed-forward it adds: the attitude
+    reference of the next inner tick equals this tick's plus ``rate_ff * period`` to
+    first order (the rate feed-forward is the inversion's exact directional derivative)."""
+    model, gains, f_outer, f_inner = setup
+    ref = np.zeros(11)
+    ref[6:9] = [2.0, -1.0, 0.0]  # m/s^2, well inside the tilt limit
+    ref[10] = 0.3  # yaw-rate feed-forward, rad/s
+    xc = _hover_state(model)
+    xc[SL["acc_ff_prev"]] = ref[6:9] - [0.01, 0.02, 0.0]  # jerk (1, 2, 0) m/s^3
+    xc = _np(f_outer(np.zeros(12), ref, gains.vector(), xc))[0]
+    health = np.ones(N)
+    first = _np(f_inner(np.zeros(12), gains.vector(), xc, health))
+    second = _np(f_inner(np.zeros(12), gains.vector(), first[0], health))
+    period = 0.002  # the fixture's inner period (s)
+    assert np.allclose(
+        first[0][SL["acc_des"]], xc[SL["acc_des"]] + xc[SL["jerk_ff"]] * period, atol=1e-12
+    )
+    assert math.isclose(first[0][SL["yaw_ref"]][0], xc[SL["yaw_ref"]][0] + 0.3 * period)
+    # Attitude references (roll, pitch) one tick apart against the feed-forward: the
+    # difference is second order in the 2 ms step (about |d2 attitude / da2| |j|^2 dt^2,
+    # below 1e-7 rad here) against a move of about 4e-4 rad; the held set point would
+    # have given a move of exactly 0.
+    move = second[2][:2] - first[2][:2]
+    rate_ff = _attitude_rate_feedforward(
+        xc[SL["acc_des"]], 0.0, model.vehicle.gravity, xc[SL["jerk_ff"]]
+    )
+    assert np.linalg.norm(move) > 1e-4
+    assert np.allclose(move, np.asarray(rate_ff, float).ravel() * period, atol=1e-7)
 
 
 def test_saturated_integrators_do_not_wind_up(setup):
