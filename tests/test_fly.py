@@ -285,8 +285,9 @@ def test_crazyflie_circle_tracks_within_a_centimetre():
     ("name", "radius", "period", "duration", "bound"),
     [
         # Issue 13's acceptance lines, presets as shipped (drag on), default gains. Without
-        # the drag feed-forward these give 30.7 mm and 103 mm; with it, 0.78 mm and 1.7 mm
-        # (the same as drag-free: what is left is the jerk estimate's one-period delay).
+        # the drag feed-forward these gave 30.7 mm and 103 mm; with it, 0.17 mm and 1.14 mm
+        # (the Crazyflie's the same as drag-free: what is left is the jerk estimate's
+        # one-period delay).
         ("crazyflie", 1.0, 5.0, 20.0, 0.005),
         ("hummingbird", 2.0, 4.0, 20.0, 0.01),
     ],
@@ -300,7 +301,7 @@ def test_tilt_limit_holds_on_a_figure_eight_beyond_reach():
     """A 1.5 m figure-eight in 3 s asks for more than 35 deg. The attitude set point never
     asks for more than the combined-tilt limit (to rounding), and the flight stays within
     0.5 deg of it: the jerk feed-forward is carried through the limit and the tilt brake
-    (pid/_tilt_guard.py) stops the attitude loop's overshoot. Measured peak 35.15 deg; the
+    (pid/_tilt_guard.py) stops the attitude loop's overshoot. Measured peak 35.17 deg; the
     brake's model leaves out the rate integrator, which overshoots its rate limit on this
     sweep (without the brake: 36.2 deg)."""
     flight = rotoropt.fly("crazyflie", rotoropt.references.figure_eight(1.5, 3.0), duration=8.0)
