@@ -119,7 +119,9 @@ class MpcConfig:
     that has run 50 iterations (a refactorisation; smooth steps never get there)."""
     actuator_lag: bool = True
     """Model ``fly``'s closed speed loop (rotor states, lag, voltage rows; see
-    docs/mpc.md, "Linear MPC"); ``False`` assumes the rotors follow at once."""
+    docs/mpc.md, "Linear MPC"); ``False`` assumes the rotors follow at once, which holds
+    only for a plant without motor dynamics (``fly(..., motors=False)``): flying a plant
+    with them, the lag-free NMPC diverged on the Crazyflie's 1 m circle at 1.6 s."""
     speed_loop_gain: float | None = None
     """The speed loop's gain (``motor_p``); ``None``: what ``fly`` uses without gains
     (the rule of ``default_gains``: ``clip(tau / (5 dt) - 1, 0, 10)``, ``tau`` the slowest
