@@ -100,7 +100,7 @@ def run(duration: float, seed: int = 3, expected: bool = True) -> tuple[dict, ob
     log = ident.log_from_flight(flight, rate=100.0, source=f"{VEHICLE} excitation flight")
     rng = np.random.default_rng(seed + 1)
     state = log.state + rng.normal(size=log.state.shape) * NOISE.std
-    log = ident.FlightLog(log.time, state, log.rotor_speed, None, log.source)
+    log = dataclasses.replace(log, state=state, voltage=None)
     progress(f"fitting {', '.join(FIT)} to {log.time.size} samples")
     start, cpu = time.perf_counter(), time.process_time()
     result = ident.identify(perturbed(vehicle), log, FIT)

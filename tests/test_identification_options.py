@@ -94,11 +94,15 @@ def test_rotor_drag_is_recovered(excited, vehicle):
     # rotor_drag is seen through the airspeed of every rotor, which the excitation
     # varies within each segment. Start 30 % off; 1 %: the model's 100 Hz error
     # (test_identification.py) is 0.3 % on kT, which rotor drag shares a force with.
+    # The robust error of a noiseless fit measures the scatter of that model error,
+    # not its bias, so the floor beside it is the model's 0.3 %: with the speeds'
+    # variance and instants the log carries (rotoropt's own flight), the residuals
+    # shrank 2-50 fold and the error to 0.02 %, while the fit is 0.21 % off (measured).
     true = vehicle.aero.rotor_drag
     start = vehicle.replace(aero=dataclasses.replace(vehicle.aero, rotor_drag=1.3 * true))
     result = identify(start, excited, fit=("rotor_drag",))
     assert result.value[0] == pytest.approx(true, rel=1e-2)
-    assert abs(result.value[0] - true) < 3 * result.std_error[0] + 1e-3 * true
+    assert abs(result.value[0] - true) < 3 * result.std_error[0] + 3e-3 * true
 
 
 def _scaled_motor(vehicle, **factors):

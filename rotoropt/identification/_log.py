@@ -70,6 +70,19 @@ class FlightLog:
         speeds, the speeds are estimated through the motor model.
     source : str
         Where the log came from, for messages and the identified vehicle's ``source``.
+    rotor_speed_variance : (N, n) array or None
+        Each rotor speed's variance over its sample interval (rad^2/s^2: the interval's
+        mean square minus the square of its mean), when the source holds it (a
+        simulator's speeds at its own rate, :func:`log_from_flight`). Thrust and torque go
+        with the square of the speed, so the fit feeds it to the model's terms quadratic
+        in the speed; None (ESC telemetry, which counts only the mean) means zero.
+    rotor_speed_instant : (N, n) array or None
+        Each rotor's speed at the sample instants ``time[k]`` (rad/s), when the source
+        holds it (a simulator's states, :func:`log_from_flight`). The rotors' angular
+        momentum follows the speed at each instant, which the interval means do not
+        hold: with it the fit's speed profile passes through these values (the rotor
+        inertia's reaction over an interval is then exact). None: the profile is the
+        spline through the means.
     """
 
     time: np.ndarray
@@ -77,6 +90,8 @@ class FlightLog:
     rotor_speed: np.ndarray | None = None
     voltage: np.ndarray | None = None
     source: str = "<log>"
+    rotor_speed_variance: np.ndarray | None = None
+    rotor_speed_instant: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         time = _checked_time(self.time, self.source)
@@ -100,6 +115,45 @@ class FlightLog:
             n = array.shape[1]
             object.__setattr__(self, name, array)
         self._check_rotor_inputs()
+        self._check_variance()
+        self._check_instant()
+
+    def _speed_like(self, name: str) -> np.ndarray:
+        array = np.array(getattr(self, name), dtype=float)
+        if self.rotor_speed is None or array.shape != self.rotor_speed.shape:
+            shape = None if self.rotor_speed is None else self.rotor_speed.shape
+            raise ValueError(
+                f"{self.source}: {name} has shape {array.shape}; expected the rotor "
+                f"speeds' shape {shape}"
+            )
+        return array
+
+    def _check_instant(self) -> None:
+        if self.rotor_speed_instant is None:
+            return
+        instant = self._speed_like("rotor_speed_instant")
+        if not np.all(np.isfinite(instant)):
+            k = int(np.argmax(~np.isfinite(instant)) // instant.shape[1])
+            raise ValueError(
+                f"{self.source}: rotor_speed_instant must be finite; sample {k} holds "
+                f"{instant[k]!r}"
+            )
+        object.__setattr__(self, "rotor_speed_instant", instant)
+
+    def _check_variance(self) -> None:
+        if self.rotor_speed_variance is None:
+            return
+        variance = self._speed_like("rotor_speed_variance")
+        # A variance from E[w^2] - E[w]^2 may round to slightly below zero, never by more
+        # than a few ulps of the mean square.
+        floor = -1e-9 * np.nan_to_num(self.rotor_speed) ** 2 - 1e-12
+        if np.any(np.isinf(variance)) or np.any(variance < floor):
+            k = int(np.argmax(np.isinf(variance) | (variance < floor)) // variance.shape[1])
+            raise ValueError(
+                f"{self.source}: rotor_speed_variance must be finite and >= 0; sample {k} "
+                f"holds {variance[k]!r}"
+            )
+        object.__setattr__(self, "rotor_speed_variance", variance)
 
     def _check_rotor_inputs(self) -> None:
         if self.rotor_speed is None and self.voltage is None:
@@ -145,6 +199,8 @@ class FlightLog:
             None if self.rotor_speed is None else self.rotor_speed[keep],
             None if self.voltage is None else self.voltage[keep],
             self.source,
+            None if self.rotor_speed_variance is None else self.rotor_speed_variance[keep],
+            None if self.rotor_speed_instant is None else self.rotor_speed_instant[keep],
         )
 
 
@@ -175,21 +231,34 @@ def _block_mean(time: np.ndarray, t: np.ndarray, values: np.ndarray) -> np.ndarr
     return mean
 
 
-def _sample_mean(time: np.ndarray, t: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """Mean over each new interval ``[time[k], time[k+1])`` of a continuous signal
-    sampled at instants ``t`` (the integral of its linear interpolant: exact for a signal
-    linear between samples; a simulator's rotor-speed states are such samples)."""
+def _sample_mean(
+    time: np.ndarray, t: np.ndarray, values: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and variance over each new interval ``[time[k], time[k+1])`` of a continuous
+    signal sampled at instants ``t`` (the integrals of its linear interpolant and of that
+    interpolant's square: exact for a signal linear between samples; a simulator's
+    rotor-speed states are such samples)."""
     values = np.asarray(values, dtype=float).reshape(len(t), -1)
-    steps = 0.5 * (values[1:] + values[:-1]) * np.diff(t)[:, None]
-    cumulative = np.vstack([np.zeros(values.shape[1]), np.cumsum(steps, axis=0)])
-    # The integral at the new times: the trapezoid up to the sample before, plus the
-    # part of the next step, exact for the linear interpolant.
+    widths = np.diff(t)[:, None]
+    v0, v1 = values[:-1], values[1:]
+    means = [0.5 * (v0 + v1) * widths, (v0**2 + v0 * v1 + v1**2) / 3.0 * widths]
+    # The integrals at the new times: up to the sample before, plus the part of the next
+    # step, exact for the linear interpolant (and its square).
     k = np.clip(np.searchsorted(t, time, side="right") - 1, 0, len(t) - 2)
     h = (time - t[k])[:, None]
     slope = (values[k + 1] - values[k]) / (t[k + 1] - t[k])[:, None]
-    integral = cumulative[k] + h * values[k] + 0.5 * h**2 * slope
+    parts = [
+        h * values[k] + 0.5 * h**2 * slope,
+        h * values[k] ** 2 + h**2 * values[k] * slope + h**3 * slope**2 / 3.0,
+    ]
     step = time[1] - time[0]
-    return np.diff(integral, axis=0, append=integral[-1:] + values[-1] * step) / step
+    out = []
+    for steps, part, last in zip(means, parts, (values[-1], values[-1] ** 2), strict=True):
+        cumulative = np.vstack([np.zeros(values.shape[1]), np.cumsum(steps, axis=0)])
+        integral = cumulative[k] + part
+        out.append(np.diff(integral, axis=0, append=integral[-1:] + last * step) / step)
+    mean, square = out
+    return mean, square - mean**2
 
 
 def resample(
@@ -219,7 +288,9 @@ def resample(
     speed_time, rotor_speed : (Nw,), (Nw, n), optional
         Rotor speeds, each held until the next (``speed_held``, as ESC telemetry reports
         a count over its interval) or samples at instants of the continuous speed (a
-        simulator's states, ``speed_held=False``).
+        simulator's states, ``speed_held=False``; the log then carries their variance
+        over each interval and their values at the new sample times too,
+        :attr:`FlightLog.rotor_speed_variance` and :attr:`FlightLog.rotor_speed_instant`).
     voltage_time, voltage : (Nv,), (Nv, n), optional
     """
     if not (isinstance(rate, int | float) and np.isfinite(rate) and rate > 0):
@@ -234,12 +305,19 @@ def resample(
     if not stop > start:
         raise ValueError(f"{source}: the logged signals do not overlap in time")
     grid = start + np.arange(int(np.floor((stop - start) * rate + 1e-9)) + 1) / rate
+    speeds, variance, instant = None, None, None
+    if rotor_speed is not None and speed_held:
+        # Held counts carry only their means: what the speed did inside is unknown.
+        speeds = _block_mean(grid, spans[1], rotor_speed)
+    elif rotor_speed is not None:
+        speeds, variance = _sample_mean(grid, spans[1], rotor_speed)
+        instant = _interpolate(grid, spans[1], rotor_speed)
     return FlightLog(
         grid,
         _interpolate(grid, spans[0], state),
-        None
-        if rotor_speed is None
-        else (_block_mean if speed_held else _sample_mean)(grid, spans[1], rotor_speed),
+        speeds,
         None if voltage is None else _block_mean(grid, np.asarray(voltage_time), voltage),
         source,
+        variance,
+        instant,
     )

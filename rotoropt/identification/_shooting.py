@@ -117,9 +117,10 @@ def motor_substeps(model: Model, dt: float) -> int:
 
 def _step(model: Model, dt: float, motors: bool, z, p) -> ca.Function:
     """One RK4 step ``(x, u, z) -> x_next`` of the model at ``p(z)`` (``z`` the symbols
-    ``p`` is made of): voltages ``u`` held
-    over the step, or the rotors at the interval's mean speed ``u[:n]`` changing at the
-    rate ``u[n:]``. The state ends with the wind (NED m/s), constant over a segment."""
+    ``p`` is made of): voltages ``u`` held over the step, or the rotors along the
+    interval's speed profile ``u[:3n]`` with the excess variance ``u[3n:]`` about it
+    (:func:`speed_profile`). The state ends with the wind (NED m/s), constant over a
+    segment."""
     n = model.n_rotors
     if motors:
         x, volts = ca.SX.sym("x", N_BODY_STATES + n + 3), ca.SX.sym("u", n)
@@ -132,9 +133,9 @@ def _step(model: Model, dt: float, motors: bool, z, p) -> ca.Function:
     # The time fraction tau of the step rides along as the last state (tau_dot = 1/dt,
     # which RK4 integrates exactly), so each stage sees the rotor speed of its time: the
     # quadratic through the interval with mean u[:n], slope u[n:2n] and curvature
-    # u[2n:] at the interval's middle (see :func:`speed_profile`).
-    xa, u = ca.SX.sym("x", 16), ca.SX.sym("u", 3 * n)
-    mean, slope, curvature = u[:n], u[n : 2 * n], u[2 * n :]
+    # u[2n:3n] at the interval's middle (see :func:`speed_profile`).
+    xa, u = ca.SX.sym("x", 16), ca.SX.sym("u", 4 * n)
+    mean, slope, curvature, excess = u[:n], u[n : 2 * n], u[2 * n : 3 * n], u[3 * n :]
     s = (xa[15] - 0.5) * dt  # time from the interval's middle
     speed = mean + s * slope + (s**2 - dt**2 / 12) * curvature
     acceleration = slope + 2 * s * curvature
@@ -143,30 +144,100 @@ def _step(model: Model, dt: float, motors: bool, z, p) -> ca.Function:
     body = model._dynamics_accel_param(
         xa[:N_BODY_STATES], speed, acceleration, xa[N_BODY_STATES : N_BODY_STATES + 3], p
     )
-    f = ca.Function("f", [xa, u, z], [ca.vertcat(body, 0, 0, 0, 1 / dt)])
+    # The jitter's term is one input of every stage, built once (not once per stage).
+    jitter = ca.SX.sym("jitter", N_BODY_STATES)
+    f = ca.Function("f", [xa, u, z, jitter], [ca.vertcat(body + jitter, 0, 0, 0, 1 / dt)])
     augmented = explicit_rk_step(f, dt, RK4)
     x = ca.SX.sym("x", 15)
-    return ca.Function("step", [x, u, z], [augmented(ca.vertcat(x, 0), u, z)[:15]])
+    term = jitter_term(model, mean, excess, p)
+    return ca.Function("step", [x, u, z], [augmented(ca.vertcat(x, 0), u, z, term)[:15]])
 
 
-def speed_profile(time: np.ndarray, mean: np.ndarray) -> np.ndarray:
-    """(N - 1, 3 n): per interval the mean, slope (rad/s^2) and curvature (rad/s^3) of the
-    rotor speeds at its middle, from their interval means (N, n).
+def jitter_term(model: Model, mean, excess, p):
+    """The rigid-body derivative's interval mean less its value along the speed profile,
+    for rotor speeds that jitter about the profile with the excess variance ``excess``
+    (n,) rad^2/s^2: ``1/2 sum_i excess_i d2 f / d Omega_i^2``, from the model's own
+    dynamics at a symmetric set of speeds instead of their second derivatives.
 
-    The interval means fix the rotors' turns at every sample time exactly; the cubic
+    Each rotor's loads depend on its own speed alone, so the dynamics have no cross
+    terms between rotors, and the quadratic rotor (``k_T Omega^2``, ``k_Q Omega^2``; rotor
+    drag and the rotors' momentum are linear) makes them a quadratic in each speed. For
+    such a function the weights ``(1/2, 1/2, -1/2, -1/2)`` on the speeds ``(m + a, m + b,
+    m + c, m)`` give the constant term 0, the linear term ``(a + b - c) / 2 = 0`` and the
+    quadratic term ``(a^2 + b^2 - c^2) / 2``; ``(a, b, c) = (d, -d, 0)`` makes that
+    ``d^2`` and ``(d, d, 2 d)`` makes it ``-d^2``, with ``d = sqrt(|excess|)``, so one set
+    of four evaluations serves rotors whose excess has either sign. Exact for the
+    quadratic rotor; for momentum-theory inflow or BEMT rotors a symmetric rule whose
+    error grows with the jitter's fourth moment.
+
+    The quadratic terms' curvature does not depend on the state (thrust along -b3 at a
+    fixed arm, body-axes velocity and rate equations linear in force and moment), so the
+    term is taken at the level hover state in still air: the step Jacobian then needs no
+    derivative of it by the state (four evaluations at the step's start state cost 1.8 times
+    the step Jacobian's instructions, this 1.04 times). What the hover state leaves out is
+    the momentum-theory inflow's change of the torque's curvature with airspeed: at 2 m/s
+    1e-5 rad/s^2 of a yaw term of 5e-2 for a 0.6 % excess on two rotors.
+    """
+    n = model.n_rotors
+    rest, still = ca.DM.zeros(N_BODY_STATES), ca.DM.zeros(3)
+    d = ca.sqrt(ca.fabs(excess))
+    positive = excess >= 0
+    offsets = (d, ca.if_else(positive, -d, d), ca.if_else(positive, 0, 2 * d), ca.DM.zeros(n))
+    values = [model.dynamics_param(rest, mean + o, still, p) for o in offsets]
+    return 0.5 * (values[0] + values[1] - values[2] - values[3])
+
+
+def speed_profile(
+    time: np.ndarray,
+    mean: np.ndarray,
+    variance: np.ndarray | None = None,
+    instant: np.ndarray | None = None,
+) -> np.ndarray:
+    """(N - 1, 4 n): per interval the mean, slope (rad/s^2) and curvature (rad/s^3) of the
+    rotor speeds at its middle, from their interval means (N, n), and the excess
+    variance (rad^2/s^2) about that profile.
+
+    With the speeds at the sample instants (N, n), the profile in each interval is the
+    quadratic with the logged mean through the two instants' speeds: the rotors'
+    angular momentum at every sample is then the logged one, and the rotor inertia's
+    reaction over the interval exact. A speed loop that answers sensor noise at 1 kHz
+    makes the instantaneous speeds jitter about any smooth curve through the means; in
+    the study's turbulent flight the yaw-rate residual of the spline below was 3.7
+    times the sensor noise and alternated from sample to sample, and I_zz came out
+    0.5 % high, while through the instants the residual is the noise's.
+
+    Without them, the interval means fix the rotors' turns at every sample time exactly; the cubic
     spline through those turns (not-a-knot) is C2, so its derivative, the speed, is a
     C1 quadratic in each interval whose mean is the logged one, and its second
     derivative, the rotors' acceleration, is continuous. Central differences of the
     means instead put a kink in the acceleration at every sample and lag it: the rotor
     inertia's reaction on the yaw axis then left the largest residual of a fit.
+
+    The logged ``variance`` (N, n) less the profile's own variance as the RK4 step sees
+    it is the excess :func:`jitter_term` adds, so that the step's mean square of each
+    speed is the logged one. RK4 weighs a function of time by Simpson's rule, which
+    gives the profile ``slope^2 dt^2 / 12 + curvature^2 dt^4 / 72`` (the exact average
+    has ``/ 180``). Without a variance (None: ESC telemetry, which counts only the mean)
+    the excess is zero and the step is the profile's alone.
     """
     from scipy.interpolate import CubicSpline
 
     dt = np.diff(time)
-    turns = np.vstack([np.zeros(mean.shape[1]), np.cumsum(mean[:-1] * dt[:, None], axis=0)])
-    spline = CubicSpline(time, turns, axis=0, bc_type="not-a-knot")
-    middle = time[:-1] + 0.5 * dt
-    return np.hstack([mean[:-1], spline(middle, 2), 0.5 * spline(middle, 3)])
+    h = dt[:, None]
+    if instant is not None:
+        # speed(s) = mean + s slope + (s^2 - dt^2/12) curvature is A at s = -dt/2 and B
+        # at dt/2 for these two.
+        start, end = instant[:-1], instant[1:]
+        slope, curvature = (end - start) / h, 3.0 * (start + end - 2.0 * mean[:-1]) / h**2
+    else:
+        turns = np.vstack([np.zeros(mean.shape[1]), np.cumsum(mean[:-1] * h, axis=0)])
+        spline = CubicSpline(time, turns, axis=0, bc_type="not-a-knot")
+        middle = time[:-1] + 0.5 * dt
+        slope, curvature = spline(middle, 2), 0.5 * spline(middle, 3)
+    excess = np.zeros_like(slope)
+    if variance is not None:
+        excess = variance[:-1] - slope**2 * h**2 / 12 - curvature**2 * h**4 / 72
+    return np.hstack([mean[:-1], slope, curvature, excess])
 
 
 #: Compiler flags: -O1 compiles the ~80k-instruction step Jacobian in a third of -O3's
@@ -235,7 +306,13 @@ def shooting(
     # The wind is never logged: each segment estimates its own (a nuisance like the node).
     signals = np.hstack([signals, np.full((log.time.size, 3), np.nan)])
     names = names + WIND_NAMES
-    inputs = log.voltage[:-1] if motors else speed_profile(log.time, log.rotor_speed)
+    inputs = (
+        log.voltage[:-1]
+        if motors
+        else speed_profile(
+            log.time, log.rotor_speed, log.rotor_speed_variance, log.rotor_speed_instant
+        )
+    )
     mask = np.isfinite(signals).astype(float)
     count = -(-log.time.size // samples)
     return Shooting(
