@@ -5,7 +5,8 @@
 Flies the hummingbird preset (as shipped, drag included) along the multisine excitation
 of :func:`rotoropt.identification.excitation` through a mean wind with Dryden
 turbulence, the PID seeing noisy states; logs it at 100 Hz as a logger would (states
-sampled with white sensor noise added, rotor speeds as interval means), predicts the
+sampled with white sensor noise added, rotor speeds as interval means with their
+variances and instants), predicts the
 standard errors before flying (Fisher information), fits kT, kQ and the inertia
 diagonal from a start 5-10 % off, and compares the fit with the truth. Writes
 ``identification.md``, ``identification.json`` and ``figures/identification_residuals.png``
@@ -228,27 +229,57 @@ Motor constants need logged voltages (`motors=True`).
 **Rotor speeds are interval means** (as ESC telemetry counts commutations over an
 interval). Instantaneous samples of a speed loop's ripple alias: at 100 Hz, sampled speeds
 of a rotoropt flight biased the fitted inertia by 4 %. A simulator's speeds are states at
-instants, so `log_from_flight` and rotoropt's CSV average them as a continuous signal
-(the integral of their linear interpolant); averaging them as held values instead shifts
-them by half a physics step and left 4 times the roll and pitch rate residual of a
-noiseless fit. Inside each interval the fit takes the speed from the cubic spline through
-the rotors' turns (the integral of the means), a C1 quadratic with the logged mean and a
-continuous acceleration, which reacts on the yaw axis through the rotor inertia.
+instants, so `log_from_flight` and rotoropt's CSV (resampled: `rate=`, `--rate`) average
+them as a continuous signal (the integral of their linear interpolant); averaging them as
+held values instead shifts them by half a physics step and left 4 times the roll and pitch
+rate residual of a noiseless fit. Voltages averaged over an interval misstate a motor
+whose speed loop is faster than the log: fit motor constants from logs well above the
+speed loop's bandwidth.
 
-What interval means cannot carry is the speed's variation inside an interval. Thrust and
-torque go with the square of the speed, and the mean square exceeds the square of the
-mean by the variance. When the controller answers sensor noise and turbulence at 1 kHz,
-the rotor speeds of rotoropt's flight jitter inside each 10 ms interval: in the study's
-60 s flight below their mean square is 0.6 % above the square of their mean on average.
-The yaw-rate residual is the largest: the rotors' angular momentum follows their speed
-at each instant, which the interval means do not hold either; it alternates from sample
-to sample (lag-1 autocorrelation -0.3). Voltages averaged over an interval misstate a
-motor whose speed loop is faster than the log: fit motor constants from logs well above
-the speed loop's bandwidth.
+**What a simulator's log carries besides.** Resampled from speeds at instants
+(`log_from_flight`; rotoropt's CSV, or a mapped CSV with `speeds = "instants"`, read with
+a `rate` or `--rate`, or at an uneven rate), a log holds two more rotor signals that
+interval means cannot carry:
 
-**What biases the fit in turbulence (measured; not yet fixed).** The estimates of kT and
-the inertia land above the truth in most seeds (coverage table below). Measured on the
-study's flight (seed 3, 60 s) and on 20 s variants of it:
+* *Each speed at the sample instants* (`FlightLog.rotor_speed_instant`). The rotors'
+  angular momentum follows the speed at each instant, and the yaw rate with it through
+  the rotor inertia. Inside each interval the fit's speed is then the quadratic with the
+  logged mean through the two instants' speeds, so the rotor inertia's reaction over an
+  interval is exact. Without the instants it is the cubic spline through the rotors'
+  turns (the integral of the means): a C1 quadratic in each interval with the logged mean
+  and a continuous acceleration. When the controller answers sensor noise and turbulence
+  at 1 kHz, the instantaneous speeds jitter about any smooth curve through the means: on
+  the study's turbulent flight (seed 3) the spline left a yaw-rate residual of 0.036
+  rad/s, 3.6 times the sensor noise, alternating from sample to sample (lag-1
+  autocorrelation -0.3), and I_zz +0.50 % against a +-0.30 % interval; through the
+  instants the yaw-rate residual is the noise's (0.0097 rad/s) and I_zz -0.04 %.
+* *Each speed's variance over its interval* (`FlightLog.rotor_speed_variance`). Thrust
+  and torque go with the square of the speed, and the interval mean square exceeds the
+  square of the mean by the variance: by 0.6 % on average in the study's flight. The
+  step adds the part the speed profile does not already hold (the logged variance less
+  the profile's own, as RK4's Simpson weights see it), `1/2 sum_i excess_i d2f/dOmega_i^2`,
+  from four evaluations of the model's own dynamics at the speeds `m + a`, `m + b`,
+  `m + c`, `m` weighted `1/2, 1/2, -1/2, -1/2`: `(a, b, c) = (d, -d, 0)` for a positive
+  excess and `(d, d, 2 d)` for a negative one, `d = sqrt(|excess|)`. That is exact for the
+  quadratic rotor, whose loads are a quadratic in each speed with no cross terms between
+  rotors (rotor drag and the rotors' momentum are linear in the speed). Its curvature does
+  not depend on the state, so the term is evaluated once per step, at the level hover
+  state in still air: the step Jacobian then takes 1.04 times its instructions without
+  the term (CasADi's second derivatives of the dynamics inside the step, tried first,
+  made the 60 s fit take 138 s). What the hover state leaves out is the change of the
+  momentum-theory torque's curvature with airspeed, 2e-4 of the term at 2 m/s. For BEMT
+  rotors the four evaluations are a symmetric rule, not exact.
+
+On the study's turbulent flights (below) the two together put 29 of 30 true values
+inside their 95 % intervals over seeds 3-8; the instants alone 25 of 30, the variance
+alone (with the spline) 18 of 30 (development.md), neither 11 of 30.
+
+**Without them the bias remains.** ESC telemetry, a mapped CSV with held speeds and a
+PX4 ULog carry only the interval means: a speed loop that jitters inside an interval
+then biases kT and the inertia (0.2-1.2 % high, 11 of 30 intervals covering, on the
+study's flights logged that way), and in turbulence the intervals are not a guarantee.
+Measured on the study's flight (seed 3, 60 s) and on 20 s variants of it, before the
+variance and the instants were carried:
 
 * *Not the wind model.* A wind linear in time over each segment (six nuisance states per
   segment instead of three) left the errors as they were (I_xx +0.42 % both ways), and
@@ -259,23 +290,16 @@ study's flight (seed 3, 60 s) and on 20 s variants of it:
   fitted with the weights of a noisy one, gave kT +1.8 %, kQ -4.0 %, I_zz +2.4 %: a
   deterministic model error that the noise level only weighs (weighted by its own
   residuals the same log gives the truth to 0.13 %). Logged at 400 Hz instead of 100 Hz
-  the same errors fell 25-fold (kT +0.07 %). The residuals are close to white (lag-1
-  autocorrelation within +-0.1 for every signal but the yaw rate), and the Newey-West
-  bandwidth (0 to 16 neighbouring segments) moves the intervals by less than 15 %: the
-  sandwich is not too narrow for the scatter, the estimates are shifted.
-* *The speeds' variation inside an interval.* The same noisy turbulent flight logged with
-  interval root mean squares instead of means took I_xx from +0.42 % to -0.19 % and kT
-  from +0.20 % to -0.06 %, all five inside their intervals. That is not a fix: another
-  seed (6) still missed on the yaw axis (kQ -1.7 %, against +-0.97 %), and the terms
-  linear in the speed (rotor drag, the rotors' momentum) want the mean: on a noise-free
-  flight root mean squares moved the fitted rotor drag from +0.005 % to +1.2 %. A log
-  that carries both the mean and the mean square of each rotor's speed, the model's
-  quadratic terms fed the one and its linear terms the other, is the remedy this points
-  to; ESC telemetry carries only the mean.
+  the same errors fell 25-fold (kT +0.07 %). The Newey-West bandwidth (0 to 16
+  neighbouring segments) moves the intervals by less than 15 %: the sandwich is not too
+  narrow for the scatter, the estimates are shifted.
+* *The speeds' variation inside an interval.* Interval root mean squares instead of
+  means took I_xx from +0.42 % to -0.19 % and kT from +0.20 % to -0.06 %, but moved a
+  noise-free fit's rotor drag from +0.005 % to +1.2 %: the terms linear in the speed want
+  the mean. Hence the two signals above, each term of the model fed its own.
 
-Until then the intervals in turbulence with a jittering speed loop are not a guarantee
-(every error stays below 2 %); in calm air, from a log whose speeds do not jitter inside
-an interval (the rotorpy log below), they cover.
+In calm air, from a log whose speeds do not jitter inside an interval (the rotorpy log
+below), the intervals cover without them.
 
 ## Experiment design
 
@@ -285,8 +309,12 @@ hover point, faded in and out, scaled by bisection to the largest amplitude whos
 stays within a tilt limit (20 deg) and the thrust limit. `expected_errors(vehicle,
 reference, fit, duration=..., noise=SensorNoise(...))` flies it on the nominal vehicle and
 returns the standard errors from the Fisher information at the true values, before any
-real flight. They are the white-noise (Cramer-Rao) bound and leave out turbulence and the
-rotor-speed approximation, so the fit's robust errors come out 1.5-3 times larger (table).
+real flight. They are the white-noise (Cramer-Rao) bound of that calm flight, whose
+controller sees no sensor noise: on the turbulent flight below the fit's robust errors come
+out 1.2-1.8 times larger for kT and the inertia (turbulence adds what the model does not
+hold), but 0.6 times the expected one for kQ, whose yaw axis the controller answering a
+noisy yaw rate excites more than the calm flight does (the likely reason; not measured
+apart).
 
 ## Validation
 """
@@ -330,8 +358,9 @@ Vehicle `{summary["vehicle"]}` as shipped (drag included), {summary["duration_s"
 `excitation` (20 deg tilt limit), mean wind 2 m/s north with Dryden turbulence sigma
 0.5 m/s, the PID fed noisy states; logged at {summary["rate_hz"]:g} Hz ({summary["samples"]}
 samples) with white sensor noise (std {summary["noise_std"][0]} m, {summary["noise_std"][3]}
-m/s, {summary["noise_std"][6]} rad, {summary["noise_std"][9]} rad/s) and rotor speeds as
-interval means. Start: kT +5 %, kQ -5 %, inertia -10 %. Half-widths of the
+m/s, {summary["noise_std"][6]} rad, {summary["noise_std"][9]} rad/s); rotor speeds as
+interval means with their interval variances and their values at the sample instants
+(`log_from_flight`). Start: kT +5 %, kQ -5 %, inertia -10 %. Half-widths of the
 95 % intervals in % of the value: robust (reported), Gauss-Newton, and expected before
 flying.
 
@@ -344,7 +373,8 @@ flying.
 Identifiability: {summary["identifiability"]}.
 Residual RMS (SI): {rms}.
 
-Fit: {summary["passes"]} passes, {summary["iterations"]} Levenberg-Marquardt iterations,
+Fit: {summary["passes"]} pass{"" if summary["passes"] == 1 else "es"}, \
+{summary["iterations"]} Levenberg-Marquardt iterations,
 {summary["fit_wall_time_s"]:.1f} s wall time ({summary["fit_cpu_time_s"]:.1f} s of CPU time)
 on {summary["cpus"]} x {summary["cpu"]} (1-min
 load average {summary["load_average_1min"]:.1f} on a machine shared with other jobs),

@@ -16,6 +16,11 @@ is read through a small TOML mapping (docs/identification.md, "Generic CSV")::
     attitude = "deg"
 
 A mapped CSV must already be in NED/FRD; :mod:`._ulog` converts PX4's own frames.
+
+Speeds at instants (rotoropt's CSV, ``speeds = "instants"``) that are resampled give a log
+with their variance over each interval and their values at the sample times; held speeds
+(ESC telemetry) give the means alone, and the fit keeps the bias of a speed loop that
+jitters inside an interval (docs/identification.md).
 """
 
 from __future__ import annotations
@@ -61,9 +66,12 @@ def log_from_flight(result, *, rate: float = 100.0, source: str | None = None) -
     """A :class:`FlightLog` of a :class:`~rotoropt.FlightResult` at ``rate`` Hz.
 
     States are sampled; rotor speeds (the simulator's states at instants) are averaged
-    over each new interval as the integral of their linear interpolant, voltages (held
-    between physics steps) as held signals. The states are the true plant states: add
-    sensor noise to the log for a realistic test (as ``studies/identify.py`` does).
+    over each new interval as the integral of their linear interpolant, with their
+    variance over it and their values at the new sample times
+    (:attr:`FlightLog.rotor_speed_variance`, :attr:`FlightLog.rotor_speed_instant`);
+    voltages (held between physics steps) as held signals. The states are the true plant
+    states: add sensor noise to the log for a realistic test (as ``studies/identify.py``
+    does).
     """
     n = result.n_rotors
     return resample(

@@ -206,9 +206,9 @@ def speed_profile(
     times the sensor noise and alternated from sample to sample, and I_zz came out
     0.5 % high, while through the instants the residual is the noise's.
 
-    Without them, the interval means fix the rotors' turns at every sample time exactly; the cubic
-    spline through those turns (not-a-knot) is C2, so its derivative, the speed, is a
-    C1 quadratic in each interval whose mean is the logged one, and its second
+    Without them, the interval means fix the rotors' turns at every sample time exactly;
+    the cubic spline through those turns (not-a-knot) is C2, so its derivative, the
+    speed, is a C1 quadratic in each interval whose mean is the logged one, and its second
     derivative, the rotors' acceleration, is continuous. Central differences of the
     means instead put a kink in the acceleration at every sample and lag it: the rotor
     inertia's reaction on the yaw axis then left the largest residual of a fit.

@@ -152,6 +152,11 @@ def read_ulog(
 ) -> FlightLog:
     """A PX4 ``.ulg`` as a :class:`FlightLog` on a ``rate`` Hz grid (see the module doc).
 
+    ``esc_status`` reports each speed held over its interval, so the log carries neither
+    the speeds' variance inside an interval nor their values at the sample instants: a
+    speed loop that jitters inside an interval biases kT and the inertia as
+    docs/identification.md ("Without them the bias remains") measures.
+
     Parameters
     ----------
     motor_order : tuple of int, optional
