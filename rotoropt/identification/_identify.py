@@ -160,7 +160,8 @@ def identify(
         Drive the rotors through the motor model by the logged voltages (rotor speeds
         become states; logged speeds are then compared with them); default: when the
         log has no rotor speeds or ``fit`` has motor constants. Otherwise the logged
-        rotor speeds (interval means, see :class:`FlightLog`) are the inputs. A speed
+        rotor speeds (interval means, with their variances and instants when the log
+        holds them, see :class:`FlightLog`) are the inputs. A speed
         loop faster than the log makes the voltage vary inside each interval, and its
         mean then misstates the motor's response: fit motor constants from logs at a
         rate well above the speed loop's bandwidth.
