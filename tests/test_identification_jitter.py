@@ -53,6 +53,18 @@ def test_interval_variance_of_a_triangle_wave_is_a_third_of_its_amplitude_square
     assert held.rotor_speed_variance is None and held.rotor_speed_instant is None
 
 
+def test_speeds_with_dropouts_carry_their_means_alone():
+    # A rotor whose speed was never logged, voltages given: the log is accepted as before
+    # (the motor model drives the rotors) and carries no partial variance or instants.
+    t, speeds = _triangle(30.0)
+    speeds[:, 2] = np.nan
+    log = resample(rate=100.0, state_time=t, state=np.zeros((t.size, 12)), speed_time=t,
+                   rotor_speed=speeds, voltage_time=t, voltage=np.full((t.size, 4), 6.0),
+                   speed_held=False)  # fmt: skip
+    assert log.rotor_speed_variance is None and log.rotor_speed_instant is None
+    assert np.all(np.isnan(log.rotor_speed[:, 2])) and np.all(np.isfinite(log.rotor_speed[:, 0]))
+
+
 def test_rotoropt_csv_resampled_carries_the_variance(tmp_path):
     # rotoropt's CSV holds the simulator's speeds at instants (FlightResult.to_csv).
     t, speeds = _triangle(30.0)

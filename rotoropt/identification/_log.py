@@ -312,6 +312,10 @@ def resample(
     elif rotor_speed is not None:
         speeds, variance = _sample_mean(grid, spans[1], rotor_speed)
         instant = _interpolate(grid, spans[1], rotor_speed)
+        if not (np.all(np.isfinite(variance)) and np.all(np.isfinite(instant))):
+            # Dropouts: the voltages then drive the rotors, and a partial variance or
+            # instant would mislead; the means alone, as before.
+            variance, instant = None, None
     return FlightLog(
         grid,
         _interpolate(grid, spans[0], state),
