@@ -21,9 +21,11 @@ the sweep rate), which the prediction adds. The brake works on
 cos phi sin theta)``), smooth at hover, where it is idle; it acts after the per-axis rate
 limit and the braked command is brought back within that limit by one common scale.
 Unmodelled: the motors' lag and the rate integrator. Measured (2 m step, default and
-tuned gains of the four presets): peak tilt 26.9-34.97 deg against 35 deg. On the
-held-out figure-eight at the tilt limit, where the rate loop's integrator makes the rate
-overshoot its limit, the tilt still passes 35 deg by up to 2.2 deg (5.1 deg before).
+tuned gains of the four presets): peak tilt 26.0-34.98 deg against 35 deg. On the
+held-out figure-eight at the tilt limit (docs/tuning.md) the tilt passes 35 deg by up to
+0.7 deg on the quadrotors and by 2.4 deg on the hexacopter, whose allocation then gives
+only 20-25 % of the roll/pitch moment asked (rotors at full speed and at idle), so the
+deceleration the brake plans with is not there.
 """
 
 from __future__ import annotations
