@@ -311,7 +311,7 @@ reference, fit, duration=..., noise=SensorNoise(...))` flies it on the nominal v
 returns the standard errors from the Fisher information at the true values, before any
 real flight. They are the white-noise (Cramer-Rao) bound of that calm flight, whose
 controller sees no sensor noise: on the turbulent flight below the fit's robust errors come
-out 1.2-1.8 times larger for kT and the inertia (turbulence adds what the model does not
+out 1.2-1.9 times larger for kT and the inertia (turbulence adds what the model does not
 hold), but 0.6 times the expected one for kQ, whose yaw axis the controller answering a
 noisy yaw rate excites more than the calm flight does (the likely reason; not measured
 apart).
