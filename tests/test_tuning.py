@@ -131,6 +131,32 @@ def test_simulation_function_gradient_matches_symbolic_route(small_problem):
     np.testing.assert_allclose(np.asarray(jac(theta)).ravel(), d_cost, rtol=1e-12)
 
 
+def test_cost_request_runs_no_reverse_sweep_and_equals_the_gradient_runs_cost(small_problem):
+    """ipopt's cost request simulates forward only (the reverse sweep is several forward
+    simulations' work and most line-search trials are rejected); the forward cost is the
+    gradient run's bit for bit, so ipopt's path does not depend on which ran first."""
+    from rotoropt.tuning._function import SimulationFunction
+
+    _, _, _, problem = small_problem
+    fresh = SimulationFunction(
+        problem.simulation.objective,
+        problem.base,
+        problem.mapping,
+        problem.options.term_weights,
+        problem.log,
+    )
+    theta = np.clip(0.05 + problem.lower * 0, problem.lower, problem.upper)
+    x = ca.MX.sym("x", theta.size)
+    cost = float(ca.Function("cost", [x], [fresh(x)])(theta))
+    assert (fresh.simulations, fresh.gradients) == (1, 0)
+    fresh.derivatives(theta)
+    assert fresh.gradients == 1
+    j, _, _ = problem.simulation.objective.gradient(
+        problem.simulation.gains(theta), problem.options.term_weights
+    )[:3]
+    assert cost == j
+
+
 def test_derivative_free_baseline_keeps_best_feasible(small_problem):
     from rotoropt.tuning._baseline import tune_derivative_free
 

@@ -134,12 +134,11 @@ class SimulationFunction(ca.Callback):
         return self._derivatives[key]
 
     def eval(self, arg):
-        # ipopt asks for the gradient at every point whose cost it accepts (all but the
-        # rejected line-search trials), so one simulation with its reverse sweep serves
-        # both requests, instead of a forward simulation and then the same one again.
-        theta = np.asarray(arg[0], float).ravel()
-        self.derivatives(theta)
-        return [self.values(theta)[0]]
+        # The cost alone: ipopt asks for it at every line-search trial, and rejects most of
+        # them (on the Crazyflie's defaults 116 costs for 33 accepted points), while the
+        # reverse sweep costs about five forward simulations (165 against 30 ms); the
+        # gradient is simulated only where ipopt asks for it.
+        return [self.values(np.asarray(arg[0], float).ravel())[0]]
 
     def has_jacobian(self):
         return True
