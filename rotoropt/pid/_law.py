@@ -296,7 +296,7 @@ def inner_update(
     # The outer loop holds its set point for a whole outer period, but the rate
     # feed-forward above turns the vehicle along the reference meanwhile: a held set point
     # would pull it back until the next outer update (a sawtooth at the outer rate in the
-    # rotor commands, +-10 % of the hover speed on the hexacopter's 0.2 Hz circle). So the
+    # rotor commands, about +-5 % of the hover speed on the hexacopter's 0.2 Hz circle). So the
     # set point moves on with its own feed-forwards, the acceleration along the (limited)
     # jerk, within the tilt and vertical limits, and the yaw along the yaw-rate
     # feed-forward, until the outer loop sets it again.

@@ -134,10 +134,10 @@ class SimulationFunction(ca.Callback):
         return self._derivatives[key]
 
     def eval(self, arg):
-        # The cost alone: ipopt asks for it at every line-search trial, and rejects most of
-        # them (on the Crazyflie's defaults 116 costs for 33 accepted points), while the
-        # reverse sweep costs about five forward simulations (165 against 30 ms); the
-        # gradient is simulated only where ipopt asks for it.
+        # The cost alone: ipopt asks for it at every line-search trial and for the gradient
+        # only where it accepts one (on the Crazyflie's defaults 47 distinct costs, 34
+        # gradients), and the reverse sweep costs about five forward simulations (165
+        # against 30 ms), so the gradient is simulated only where ipopt asks for it.
         return [self.values(np.asarray(arg[0], float).ravel())[0]]
 
     def has_jacobian(self):
